@@ -1,0 +1,1 @@
+"""Simulated instruments: the synthetic junction shared by `simulate` and the simulated microscope."""

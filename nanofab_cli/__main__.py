@@ -1,0 +1,3 @@
+from nanofab_cli.cli import main
+
+main()

@@ -1,0 +1,75 @@
+"""The agent's hyper-parameters, with the paper's values as defaults, and the four variants of Fig. 2D."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+
+@dataclass(frozen=True)
+class AgentConfig:
+    """Hyper-parameters of the lifting agent. Defaults are the paper's (Methods) where it gives them."""
+
+    T_act: float = 0.004
+    """Boltzmann temperature when acting (Eq. 1)."""
+    T_train: float = -0.1
+    """Boltzmann temperature of the training policy in the Expected-SARSA target; negative = rupture avoidance."""
+    gamma: float = 0.97
+    """Discount of future rewards."""
+    learning_rate: float = 1e-3
+    """Adam's constant learning rate."""
+    batch_size: int = 30
+    """Samples per training step and run."""
+    model_fraction: float = 0.9
+    """Share of each batch drawn from the environment model (Dyna); the rest is prioritized replay."""
+    target_update_period: int = 200
+    """The target network copies the live network every this many training steps."""
+    steps_per_episode: int = 200
+    """Training steps after episode k are min(steps_per_episode * k, max_train_steps)."""
+    max_train_steps: int = 2000
+    """Upper bound of training steps after one episode."""
+    dyna_max_walk: int = 4
+    """The model walks 0 to this many random steps from a visited state before its sampled action."""
+    priority_exponent: float = 0.6
+    """alpha of prioritized replay: P(i) is proportional to (|TD error| + priority_epsilon) ** alpha."""
+    priority_epsilon: float = 1e-3
+    """Keeps every transition sampleable after its TD error has shrunk."""
+    input_scale_per_angstrom: float = 0.1
+    """The network sees positions in units of 10 Å, so that tanh units start unsaturated."""
+
+    def __post_init__(self) -> None:
+        if self.T_act <= 0:
+            raise ValueError("T_act must be positive: the agent acts greedily towards high Q")
+        if self.T_train == 0:
+            raise ValueError("T_train must not be 0")
+        if not 0.0 <= self.model_fraction < 1.0:
+            raise ValueError("model_fraction must lie in [0, 1)")
+
+    @property
+    def replay_per_batch(self) -> int:
+        return self.batch_size - self.model_per_batch
+
+    @property
+    def model_per_batch(self) -> int:
+        return int(round(self.batch_size * self.model_fraction))
+
+    def train_steps_after(self, episodes: int) -> int:
+        """Training steps after the k-th episode (k = 1, 2, ...)."""
+        return min(self.steps_per_episode * max(episodes, 1), self.max_train_steps)
+
+
+VARIANTS = ("both", "model-based", "rupture-avoidance", "baseline")
+"""The four agents of Fig. 2D, best first, as the paper orders them."""
+
+
+def variant_config(variant: str, base: AgentConfig | None = None) -> AgentConfig:
+    """The configuration of one of the four variants of Fig. 2D."""
+    base = base or AgentConfig()
+    with_model = variant in ("both", "model-based")
+    with_avoidance = variant in ("both", "rupture-avoidance")
+    if variant not in VARIANTS:
+        raise ValueError(f"unknown agent variant {variant!r}; choose one of {', '.join(VARIANTS)}")
+    return replace(
+        base,
+        model_fraction=base.model_fraction if with_model else 0.0,
+        T_train=base.T_train if with_avoidance else base.T_act,
+    )

@@ -1,0 +1,55 @@
+"""The environment model (paper Methods, "Exploiting the Cartesian state description"): Dyna samples.
+
+A sample starts at a random unique visited state, walks 0 to 4 random steps (one of the five lateral
+choices with z either +0.1 or -0.1 Å) without ever stepping onto a known rupture position, then takes
+a random action. The successor's reward is -1 (terminal) at a known rupture position, +1 (terminal)
+at a known success position and +0.01 otherwise.
+
+The model depends only on the experience, which is fixed while the network trains, so the samples of
+many training steps are drawn in one vectorised call. Positions are walked as lattice keys: a step
+adds a constant to a key, and membership is one sorted search per run.
+"""
+
+from __future__ import annotations
+
+import torch
+
+from nanofab_cli.agent import lattice
+from nanofab_cli.agent.replay import PACKED_TO_ANGSTROM, KnownPositions, contains, pack
+
+STEP_REWARD = 0.01
+SUCCESS_REWARD = 1.0
+RUPTURE_REWARD = -1.0
+
+
+def model_samples(
+    known: KnownPositions, n: int, max_walk: int, generator: torch.Generator
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+    """n model transitions per run as lattice indices: (s, a, r, s', terminal), each (runs, n, ...)."""
+    runs = known.visited_count.shape[0]
+    pick = (torch.rand(runs, n, generator=generator) * known.visited_count.unsqueeze(1)).long()
+    pick = torch.minimum(pick, (known.visited_count - 1).clamp(min=0).unsqueeze(1))
+    position = known.visited[known.visited_offset.unsqueeze(1) + pick]
+    walk_length = torch.randint(0, max_walk + 1, (runs, n), generator=generator)
+    moves = torch.randint(0, len(lattice.MODEL_WALK_STEPS), (max_walk, runs, n), generator=generator)
+    for step in range(max_walk):
+        proposal = position + lattice.MODEL_WALK_KEY_STEPS[moves[step]]
+        take = (walk_length > step) & ~contains(known.ruptures, proposal)
+        position = torch.where(take, proposal, position)
+    action = torch.randint(0, lattice.N_ACTIONS, (runs, n), generator=generator)
+    successor = position + lattice.ACTION_KEY_STEPS[action]
+    rupture = contains(known.ruptures, successor)
+    success = contains(known.successes, successor) & ~rupture
+    reward = torch.full((runs, n), STEP_REWARD)
+    reward[success] = SUCCESS_REWARD
+    reward[rupture] = RUPTURE_REWARD
+    _, s = lattice.split_key(position)
+    _, s2 = lattice.split_key(successor)
+    return s, action, reward, s2, rupture | success
+
+
+def model_batches(known: KnownPositions, steps: int, per_step: int, max_walk: int, generator: torch.Generator) -> torch.Tensor:
+    """Model samples for `steps` training steps, packed in Å: (steps, runs, per_step, 9)."""
+    runs = known.visited_count.shape[0]
+    packed = pack(*model_samples(known, steps * per_step, max_walk, generator)).mul_(PACKED_TO_ANGSTROM)
+    return packed.view(runs, steps, per_step, -1).transpose(0, 1)

@@ -1,0 +1,152 @@
+"""The lifting agent: acting, recording experience and training, for a batch of independent runs.
+
+One microscope is a batch of one run; `simulate` advances many runs together. Every tensor has the
+run as its leading dimension and no step loops over runs. The agent does no I/O: it is given
+lattice positions and outcomes and returns actions; `state_dict` gives everything it knows as tensors.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict
+
+import torch
+
+from nanofab_cli.agent import dyna, lattice, network
+from nanofab_cli.agent.config import AgentConfig
+from nanofab_cli.agent.replay import Batch, Experience, unpack
+from nanofab_cli.agent.targets import boltzmann, expected_sarsa_target
+
+
+class Agent:
+    """Q-network, target network, Adam, experience and random generator of `runs` independent agents."""
+
+    def __init__(self, config: AgentConfig, runs: int, seed: int = 0):
+        self.config = config
+        self.generator = torch.Generator().manual_seed(seed)
+        self.params = network.init_params(runs, self.generator)
+        self.target_params = self.params.clone()
+        self.optimizer = network.Adam(config.learning_rate)
+        self.adam_state = network.Adam.init_state(runs)
+        self.experience = Experience(runs)
+        self.episodes = torch.zeros(runs, dtype=torch.long)
+        self.train_steps = torch.zeros(runs, dtype=torch.long)
+
+    @property
+    def runs(self) -> int:
+        return self.params.shape[0]
+
+    # -- acting -------------------------------------------------------------------------------------
+
+    def q_values(self, positions_angstrom: torch.Tensor, params: torch.Tensor | None = None) -> torch.Tensor:
+        """Q (runs, n, 5) of the live network at positions (runs, n, 3) in Å."""
+        x = positions_angstrom * self.config.input_scale_per_angstrom
+        return network.forward(network.views(self.params if params is None else params), x)[0]
+
+    def value(self, positions_angstrom: torch.Tensor) -> torch.Tensor:
+        """The state value V(s) = sum_a pi(s, a; T_act) Q(s, a), (runs, n)."""
+        q = self.q_values(positions_angstrom)
+        return (boltzmann(q, self.config.T_act) * q).sum(dim=-1)
+
+    def act(self, position_index: torch.Tensor) -> torch.Tensor:
+        """One action per run (runs,), drawn from the Boltzmann policy at T_act, for lattice positions (runs, 3)."""
+        q = self.q_values(lattice.to_angstrom(position_index).unsqueeze(1)).squeeze(1)
+        return torch.multinomial(boltzmann(q, self.config.T_act), 1, generator=self.generator).squeeze(1)
+
+    # -- experience ---------------------------------------------------------------------------------
+
+    def observe(self, s, a, r, s2, terminal, mask: torch.Tensor) -> None:
+        """Record one real transition (lattice indices) for every run where mask is True."""
+        self.experience.add(s, a, r, s2, terminal, mask)
+
+    def end_episode(self) -> None:
+        """Count one more episode of experience for every run."""
+        self.episodes += 1
+
+    # -- training -----------------------------------------------------------------------------------
+
+    def training_step(self, batch: Batch, live: dict | None = None, target: dict | None = None) -> torch.Tensor:
+        """One Expected-SARSA gradient step on `batch` (runs, B, ...) for every run; returns the TD errors.
+
+        `live` and `target` are the layer views of the two networks, when the caller already has them.
+        """
+        cfg = self.config
+        live = network.views(self.params) if live is None else live
+        target = network.views(self.target_params) if target is None else target
+        b = batch.s.shape[1]
+        scale = cfg.input_scale_per_angstrom
+        q_live, acts = network.forward(live, torch.cat([batch.s, batch.s2], dim=1) * scale)
+        q_now, q_live_next = q_live[:, :b], q_live[:, b:]
+        q_target_next, _ = network.forward(target, batch.s2 * scale)
+        y = expected_sarsa_target(batch.r, batch.terminal, q_live_next, q_target_next, cfg.gamma, cfg.T_train)
+        action = batch.a.unsqueeze(-1)
+        td_error = q_now.gather(2, action).squeeze(-1) - y
+        # d/dQ of mean((Q(s,a) - target)^2): the target is held fixed (semi-gradient).
+        grad_q = torch.zeros_like(q_now).scatter_(2, action, (2.0 / b) * td_error.unsqueeze(-1))
+        acts_now = network.Activations(acts.x[:, :b], acts.h1[:, :b], acts.h2[:, :b])
+        grad = network.backward(live, acts_now, grad_q)
+        self.optimizer.step(self.params, grad, self.adam_state)
+        self.train_steps += 1
+        copy = self.train_steps % cfg.target_update_period == 0
+        if bool(copy.any()):
+            self.target_params[copy] = self.params[copy]
+        return td_error
+
+    def train(self) -> int:
+        """Train every run after its latest episode (paper: after episode k, min(200 k, 2000) steps)."""
+        cfg = self.config
+        if int(self.episodes.min()) != int(self.episodes.max()):
+            raise ValueError("all runs of one batch must have the same number of episodes to train together")
+        steps = cfg.train_steps_after(int(self.episodes.max()))
+        n_model, n_replay = cfg.model_per_batch, cfg.replay_per_batch
+        known = self.experience.known_positions() if n_model else None
+        live, target = network.views(self.params), network.views(self.target_params)
+        done = 0
+        while done < steps:
+            chunk = min(cfg.target_update_period, steps - done)
+            model = dyna.model_batches(known, chunk, n_model, cfg.dyna_max_walk, self.generator) if known else None
+            for i in range(chunk):
+                index, real = self.experience.sample(n_replay, self.generator)
+                packed = torch.cat([real, model[i]], dim=1) if model is not None else real
+                td_error = self.training_step(unpack(packed), live, target)
+                self.experience.update_priorities(
+                    index, td_error[:, :n_replay], cfg.priority_exponent, cfg.priority_epsilon
+                )
+            done += chunk
+        return steps
+
+    # -- batch membership and persistence -----------------------------------------------------------
+
+    def select(self, rows: torch.Tensor) -> None:
+        """Keep only the given runs, in that order (finished runs leave the batch)."""
+        self.params, self.target_params = self.params[rows], self.target_params[rows]
+        self.adam_state = {k: v[rows] for k, v in self.adam_state.items()}
+        self.experience.select(rows)
+        self.episodes, self.train_steps = self.episodes[rows], self.train_steps[rows]
+
+    def state_dict(self) -> dict:
+        """Everything the agent knows, as tensors and plain values (no objects), safe to save and reload."""
+        return {
+            "config": asdict(self.config),
+            "params": self.params.clone(),
+            "target_params": self.target_params.clone(),
+            "adam": {k: v.clone() for k, v in self.adam_state.items()},
+            "experience": self.experience.state_dict(),
+            "episodes": self.episodes.clone(),
+            "train_steps": self.train_steps.clone(),
+            "generator": self.generator.get_state(),
+        }
+
+    @classmethod
+    def from_state_dict(cls, state: dict) -> "Agent":
+        agent = cls(AgentConfig(**state["config"]), runs=state["params"].shape[0])
+        agent.load_state_dict(state)
+        return agent
+
+    def load_state_dict(self, state: dict) -> None:
+        self.params = state["params"].clone()
+        self.target_params = state["target_params"].clone()
+        self.adam_state = {k: v.clone() for k, v in state["adam"].items()}
+        self.experience = Experience.from_state_dict(state["experience"])
+        self.episodes = state["episodes"].clone()
+        self.train_steps = state["train_steps"].clone()
+        self.generator.set_state(state["generator"])

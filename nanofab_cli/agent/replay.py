@@ -1,0 +1,181 @@
+"""Experience memory with prioritized replay, one row per run (stable-baselines3-style batched buffers).
+
+Transitions are kept as lattice indices, packed into one float tensor (runs, capacity, 9):
+s (3), a, r, s' (3), terminal. Indices are small integers, exact in float32.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import torch
+
+from nanofab_cli.agent import lattice
+
+_S, _A, _R, _S2, _TERMINAL = slice(0, 3), 3, 4, slice(5, 8), 8
+_WIDTH = 9
+
+
+class Batch(NamedTuple):
+    """Training samples, (runs, batch, ...): positions in Å, actions, rewards, successors, terminal flags."""
+
+    s: torch.Tensor
+    a: torch.Tensor
+    r: torch.Tensor
+    s2: torch.Tensor
+    terminal: torch.Tensor
+
+
+PACKED_TO_ANGSTROM = torch.tensor(
+    [*lattice.STEP_ANGSTROM, 1.0, 1.0, *lattice.STEP_ANGSTROM, 1.0], dtype=torch.float32
+)
+"""Multiplying a packed transition by this turns its lattice indices into Å and leaves a, r, terminal."""
+
+_NONE = torch.iinfo(torch.int64).max
+
+
+def _padded_rows(keys: torch.Tensor, rows: torch.Tensor, runs: int) -> torch.Tensor:
+    """Each run's keys (row-tagged, sorted: so sorted by row first), padded with a key no position has."""
+    count = torch.bincount(rows, minlength=runs)
+    width = max(int(count.max()) if runs else 0, 1)
+    out = torch.full((runs, width), _NONE, dtype=torch.int64)
+    column = torch.arange(len(keys)) - (torch.cumsum(count, 0) - count)[rows]
+    out[rows, column] = lattice.strip_row(keys)
+    return out
+
+
+def contains(sorted_rows: torch.Tensor, query: torch.Tensor) -> torch.Tensor:
+    """For keys (runs, n): True where the key is among that run's sorted keys (runs, m)."""
+    i = torch.searchsorted(sorted_rows, query).clamp_(max=sorted_rows.shape[1] - 1)
+    return sorted_rows.gather(1, i) == query
+
+
+class KnownPositions(NamedTuple):
+    """What the environment model knows, as lattice keys (see `lattice.key`)."""
+
+    visited: torch.Tensor
+    """Unique non-terminal visited states that are not known ruptures, all runs one after another."""
+    visited_offset: torch.Tensor
+    """(runs,) where each run's visited states start in `visited`."""
+    visited_count: torch.Tensor
+    """(runs,) how many visited states each run has."""
+    ruptures: torch.Tensor
+    """(runs, m) each run's known rupture positions, sorted and padded."""
+    successes: torch.Tensor
+    """(runs, m) each run's known success positions, sorted and padded."""
+
+
+class Experience:
+    """All real transitions of each run, with their replay priorities."""
+
+    def __init__(self, runs: int, capacity: int = 256):
+        self.data = torch.zeros(runs, capacity, _WIDTH)
+        self.priority = torch.zeros(runs, capacity)
+        self.size = torch.zeros(runs, dtype=torch.long)
+        self.max_priority = torch.ones(runs)
+
+    @property
+    def runs(self) -> int:
+        return self.data.shape[0]
+
+    def state_dict(self) -> dict[str, torch.Tensor]:
+        n = int(self.size.max()) if self.runs else 0
+        return {
+            "data": self.data[:, :n].clone(),
+            "priority": self.priority[:, :n].clone(),
+            "size": self.size.clone(),
+            "max_priority": self.max_priority.clone(),
+        }
+
+    @classmethod
+    def from_state_dict(cls, state: dict[str, torch.Tensor]) -> "Experience":
+        runs, n, _ = state["data"].shape
+        out = cls(runs, max(256, n))
+        out.data[:, :n] = state["data"]
+        out.priority[:, :n] = state["priority"]
+        out.size = state["size"].clone()
+        out.max_priority = state["max_priority"].clone()
+        return out
+
+    def select(self, rows: torch.Tensor) -> None:
+        """Keep only the given runs (rows), in that order."""
+        self.data, self.priority = self.data[rows], self.priority[rows]
+        self.size, self.max_priority = self.size[rows], self.max_priority[rows]
+
+    def add(self, s, a, r, s2, terminal, mask: torch.Tensor) -> None:
+        """Append one transition (lattice indices) to each run where mask is True, at the highest priority."""
+        rows = mask.nonzero().squeeze(1)
+        if rows.numel() == 0:
+            return
+        if int(self.size[rows].max()) >= self.data.shape[1]:
+            self._grow()
+        packed = pack(s, a, r, s2, terminal)
+        at = self.size[rows]
+        self.data[rows, at] = packed[rows]
+        self.priority[rows, at] = self.max_priority[rows]
+        self.size[rows] += 1
+
+    def _grow(self) -> None:
+        runs, capacity, width = self.data.shape
+        data = torch.zeros(runs, 2 * capacity, width)
+        priority = torch.zeros(runs, 2 * capacity)
+        data[:, :capacity], priority[:, :capacity] = self.data, self.priority
+        self.data, self.priority = data, priority
+
+    def sample(self, n: int, generator: torch.Generator) -> tuple[torch.Tensor, torch.Tensor]:
+        """n transitions per run drawn with probability proportional to priority: indices, packed rows in Å."""
+        used = int(self.size.max())
+        cumulative = self.priority[:, :used].cumsum(dim=1)
+        u = torch.rand(self.runs, n, generator=generator) * cumulative[:, -1:]
+        index = torch.searchsorted(cumulative, u, right=True)
+        index = torch.minimum(index, (self.size - 1).clamp(min=0).unsqueeze(1))
+        rows = self.data[:, :used].gather(1, index.unsqueeze(-1).expand(-1, -1, _WIDTH))
+        return index, rows.mul_(PACKED_TO_ANGSTROM)
+
+    def update_priorities(self, index: torch.Tensor, td_error: torch.Tensor, exponent: float, epsilon: float) -> None:
+        priority = (td_error.abs() + epsilon).pow_(exponent)
+        self.priority.scatter_(1, index, priority)
+        torch.maximum(self.max_priority, priority.max(dim=1).values, out=self.max_priority)
+
+    def known_positions(self) -> KnownPositions:
+        """The sets of positions the environment model is built on, for every run at once."""
+        used = int(self.size.max())
+        data = self.data[:, :used]
+        valid = torch.arange(used).unsqueeze(0) < self.size.unsqueeze(1)
+        row = torch.arange(self.runs).unsqueeze(1).expand(-1, used)
+        s, s2 = data[..., _S].long(), data[..., _S2].long()
+        terminal = (data[..., _TERMINAL] > 0) & valid
+        reward = data[..., _R]
+        ruptures = torch.unique(lattice.key(s2, row)[terminal & (reward < 0)])
+        successes = torch.unique(lattice.key(s2, row)[terminal & (reward > 0)])
+        visited = torch.unique(lattice.key(s, row)[valid])
+        visited = visited[~torch.isin(visited, ruptures)]
+        visited_row, _ = lattice.split_key(visited)
+        count = torch.bincount(visited_row, minlength=self.runs)
+        offset = torch.cumsum(count, dim=0) - count
+        return KnownPositions(
+            visited=lattice.strip_row(visited),
+            visited_offset=offset,
+            visited_count=count,
+            ruptures=_padded_rows(ruptures, lattice.split_key(ruptures)[0], self.runs),
+            successes=_padded_rows(successes, lattice.split_key(successes)[0], self.runs),
+        )
+
+
+def unpack(packed_angstrom: torch.Tensor) -> Batch:
+    """Packed transitions (..., 9), already in Å (see PACKED_TO_ANGSTROM), as a Batch of views."""
+    return Batch(
+        s=packed_angstrom[..., _S],
+        a=packed_angstrom[..., _A].long(),
+        r=packed_angstrom[..., _R],
+        s2=packed_angstrom[..., _S2],
+        terminal=packed_angstrom[..., _TERMINAL] > 0,
+    )
+
+
+def pack(s, a, r, s2, terminal) -> torch.Tensor:
+    """Transitions (lattice indices) as one float tensor (..., 9)."""
+    return torch.cat(
+        [s.float(), a.float().unsqueeze(-1), r.float().unsqueeze(-1), s2.float(), terminal.float().unsqueeze(-1)],
+        dim=-1,
+    )

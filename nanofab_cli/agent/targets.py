@@ -1,0 +1,27 @@
+"""The Boltzmann policy (paper Eq. 1) and the Expected-SARSA target (Eq. 2) with a target network."""
+
+from __future__ import annotations
+
+import torch
+
+
+def boltzmann(q: torch.Tensor, temperature: float) -> torch.Tensor:
+    """pi(s, a; T) = exp(Q/T) / sum exp(Q/T) over the last axis. T < 0 weights the *lowest* Q most."""
+    return torch.softmax(q / temperature, dim=-1)
+
+
+def expected_sarsa_target(
+    reward: torch.Tensor,
+    terminal: torch.Tensor,
+    q_live_next: torch.Tensor,
+    q_target_next: torch.Tensor,
+    gamma: float,
+    T_train: float,
+) -> torch.Tensor:
+    """r + gamma * sum_a pi_live(s', a; T_train) Q_target(s', a), and r alone where s' is terminal.
+
+    The live network gives the training policy's probabilities and the target network the values
+    (double Q-learning, paper Methods).
+    """
+    expected = (boltzmann(q_live_next, T_train) * q_target_next).sum(dim=-1)
+    return torch.where(terminal, reward, reward + gamma * expected)

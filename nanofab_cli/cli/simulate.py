@@ -1,0 +1,45 @@
+"""nanofab simulate: benchmark agents on the synthetic lifting task (paper Fig. 2D)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+
+from nanofab_cli.cli.console import SimulationProgress, console, fail, variant_table
+
+AGENT_CHOICES = ("both", "model-based", "rupture-avoidance", "baseline", "all")
+
+
+@click.command()
+@click.option("--runs", type=click.IntRange(min=1), default=80, show_default=True, help="Independent runs per agent.")
+@click.option("--agent", "agent", type=click.Choice(AGENT_CHOICES), default="both", show_default=True,
+              help="Agent variant; 'all' runs the four variants of Fig. 2D.")
+@click.option("--trajectory", type=click.Path(path_type=Path, dir_okay=False),
+              help="Recorded successful trajectory (columns x y z in Å) to build the corridor around.")
+@click.option("--tip-strength", type=click.FloatRange(min=0, min_open=True), default=1.0, show_default=True,
+              help="Multiplies both hose radii: strong tips above 1, weak below.")
+@click.option("--max-episodes", type=click.IntRange(min=1), default=150, show_default=True,
+              help="A run that has not succeeded after this many episodes is an agent failure.")
+@click.option("--seed", type=int, default=0, show_default=True, help="The same seed gives the same results.")
+@click.option("--out", type=click.Path(path_type=Path, dir_okay=False), help="Write the results file (JSON) here.")
+def simulate(runs, agent, trajectory, tip_strength, max_episodes, seed, out) -> None:
+    """Run many independent agents at once against the synthetic corridor task."""
+    from drivers.simulated.corridor import TrajectoryError
+    from nanofab_cli.simulation import job
+
+    try:
+        settings = job.SimulateSettings(runs, agent, trajectory, tip_strength, max_episodes, seed)
+        corridor = job.build_corridor(settings)
+        if out is not None:
+            job.check_writable(out)
+    except (TrajectoryError, ValueError) as exc:
+        fail(str(exc))
+    source = "built-in trajectory" if trajectory is None else str(trajectory)
+    console.print(f"simulate: {runs} run(s) of {agent}, corridor around the {source}, tip strength {tip_strength:g}, seed {seed}")
+    with SimulationProgress(settings.variants, runs) as on_progress:
+        outcome = job.run(settings, corridor, on_progress)
+    console.print(variant_table(outcome.table_rows(), title=f"Episodes to success, {runs} runs (Fig. 2D)"))
+    if out is not None:
+        outcome.save(out)
+        console.print(f"results written to {out}")

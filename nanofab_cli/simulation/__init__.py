@@ -1,0 +1,1 @@
+"""Many simulated runs of the lifting agent at once (the `simulate` job)."""

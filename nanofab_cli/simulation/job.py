@@ -1,0 +1,94 @@
+"""The `simulate` job: settings in, one batched simulation per agent variant, results out."""
+
+from __future__ import annotations
+
+import os
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+from drivers.simulated.corridor import Corridor, builtin_trajectory, load_trajectory
+from nanofab_cli.agent import VARIANTS
+from nanofab_cli.simulation.results import episode_statistics, results_document, write_json_atomically
+from nanofab_cli.simulation.runner import Progress, VariantResult, simulate_variant
+
+
+@dataclass(frozen=True)
+class SimulateSettings:
+    runs: int = 80
+    agent: str = "both"
+    trajectory: Path | None = None
+    tip_strength: float = 1.0
+    max_episodes: int = 150
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        if self.runs < 1:
+            raise ValueError(f"--runs must be at least 1, got {self.runs}")
+        if self.max_episodes < 1:
+            raise ValueError(f"--max-episodes must be at least 1, got {self.max_episodes}")
+        if not self.tip_strength > 0:
+            raise ValueError(f"--tip-strength must be positive, got {self.tip_strength}")
+        if self.agent != "all" and self.agent not in VARIANTS:
+            raise ValueError(f"unknown agent {self.agent!r}; choose one of {', '.join(VARIANTS)} or all")
+
+    @property
+    def variants(self) -> tuple[str, ...]:
+        return VARIANTS if self.agent == "all" else (self.agent,)
+
+    def as_dict(self) -> dict[str, Any]:
+        d = asdict(self)
+        d["trajectory"] = None if self.trajectory is None else str(self.trajectory)
+        return d
+
+
+def build_corridor(settings: SimulateSettings) -> Corridor:
+    """The corridor of the built-in trajectory, or of the user's recorded one."""
+    points = builtin_trajectory() if settings.trajectory is None else load_trajectory(settings.trajectory)
+    return Corridor(points, settings.tip_strength)
+
+
+def check_writable(path: Path) -> None:
+    """Refuse, before any work, a results path that could not be written at the end."""
+    path = Path(path)
+    if path.is_dir():
+        raise ValueError(f"{path}: is a directory, not a results file")
+    parent = path.parent if str(path.parent) else Path(".")
+    existing = parent
+    while not existing.exists():
+        existing = existing.parent
+    if not existing.is_dir() or not os.access(existing, os.W_OK):
+        raise ValueError(f"{path}: the folder {existing} cannot be written")
+
+
+@dataclass
+class SimulationOutcome:
+    settings: SimulateSettings
+    results: list[VariantResult] = field(default_factory=list)
+    wall_time_s: float = 0.0
+
+    def table_rows(self) -> list[tuple[str, dict[str, Any], float]]:
+        return [(r.variant, episode_statistics([run.n for run in r.runs]), r.wall_time_s) for r in self.results]
+
+    def document(self) -> dict[str, Any]:
+        doc = results_document(self.results, self.settings.as_dict())
+        doc["wall_time_s"] = round(self.wall_time_s, 3)
+        return doc
+
+    def save(self, path: Path) -> None:
+        write_json_atomically(path, self.document())
+
+
+def run(
+    settings: SimulateSettings, corridor: Corridor, on_progress: Callable[[Progress], None] | None = None
+) -> SimulationOutcome:
+    """Every requested variant, each as one batched computation of all its runs, with the same seed."""
+    started = time.perf_counter()
+    outcome = SimulationOutcome(settings)
+    for variant in settings.variants:
+        outcome.results.append(
+            simulate_variant(variant, settings.runs, corridor, settings.max_episodes, settings.seed, on_progress=on_progress)
+        )
+    outcome.wall_time_s = time.perf_counter() - started
+    return outcome

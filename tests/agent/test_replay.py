@@ -1,0 +1,80 @@
+import torch
+
+from nanofab_cli.agent import lattice
+from nanofab_cli.agent.replay import Experience, contains
+
+
+def add(experience, s, a, r, s2, terminal):
+    runs = experience.runs
+    experience.add(
+        torch.tensor([s] * runs), torch.tensor([a] * runs), torch.tensor([r] * runs),
+        torch.tensor([s2] * runs), torch.tensor([terminal] * runs), torch.ones(runs, dtype=torch.bool),
+    )
+
+
+def filled(runs=2, n=10):
+    experience = Experience(runs, capacity=4)  # small, so that adding grows it
+    for i in range(n):
+        add(experience, [0, 0, i], 0, 0.01, [0, 0, i + 1], False)
+    return experience
+
+
+def test_adding_keeps_every_transition_and_grows():
+    experience = filled(n=10)
+    assert experience.size.tolist() == [10, 10]
+    assert experience.data.shape[1] >= 10
+    assert experience.data[0, 9, 2].item() == 9
+
+
+def test_a_new_transition_gets_the_highest_priority():
+    experience = filled(runs=1, n=5)
+    index = torch.arange(5).unsqueeze(0)
+    experience.update_priorities(index, torch.tensor([[0.1, 2.0, 0.1, 0.1, 0.1]]), exponent=1.0, epsilon=0.0)
+    add(experience, [0, 0, 5], 0, 0.01, [0, 0, 6], False)
+    assert experience.priority[0, 5].item() == experience.priority[0, :5].max().item() == 2.0
+
+
+def test_prioritized_sampling_favours_large_td_errors():
+    experience = filled(runs=1, n=10)
+    td = torch.full((1, 10), 0.01)
+    td[0, 3] = 1.0
+    experience.update_priorities(torch.arange(10).unsqueeze(0), td, exponent=1.0, epsilon=0.0)
+    index, _ = experience.sample(20000, torch.Generator().manual_seed(0))
+    share = (index == 3).float().mean().item()
+    assert abs(share - 1.0 / 1.09) < 0.02  # priority 1 against nine of 0.01
+
+
+def test_samples_never_reach_past_a_runs_own_transitions():
+    experience = Experience(2, capacity=4)
+    mask = torch.tensor([True, False])
+    for i in range(6):
+        experience.add(torch.tensor([[0, 0, i]] * 2), torch.zeros(2, dtype=torch.long), torch.zeros(2),
+                       torch.tensor([[0, 0, i + 1]] * 2), torch.zeros(2, dtype=torch.bool), mask)
+    experience.add(torch.tensor([[0, 0, 0]] * 2), torch.zeros(2, dtype=torch.long), torch.zeros(2),
+                   torch.tensor([[0, 0, 1]] * 2), torch.zeros(2, dtype=torch.bool), ~mask)
+    index, rows = experience.sample(500, torch.Generator().manual_seed(0))
+    assert index[1].max().item() == 0
+    assert index[0].max().item() <= 5
+
+
+def test_known_positions_separate_ruptures_successes_and_visited_states():
+    experience = Experience(2)
+    runs = torch.ones(2, dtype=torch.bool)
+    step = lambda s, s2, r, t, m=runs: experience.add(  # noqa: E731
+        torch.tensor(s), torch.zeros(2, dtype=torch.long), torch.tensor(r), torch.tensor(s2), torch.tensor(t), m)
+    step([[0, 0, 0], [0, 0, 0]], [[1, 0, 1], [0, 0, 1]], [0.01, 0.01], [False, False])
+    step([[1, 0, 1], [0, 0, 1]], [[1, 0, 2], [0, 0, 2]], [-1.0, 1.0], [True, True])
+    known = experience.known_positions()
+    assert known.visited_count.tolist() == [2, 2]
+    rupture_key = lattice.key(torch.tensor([1, 0, 2]))
+    assert contains(known.ruptures, rupture_key.repeat(2, 1)).squeeze(1).tolist() == [True, False]
+    success_key = lattice.key(torch.tensor([0, 0, 2]))
+    assert contains(known.successes, success_key.repeat(2, 1)).squeeze(1).tolist() == [False, True]
+
+
+def test_state_dict_round_trip_is_exact():
+    experience = filled(n=7)
+    again = Experience.from_state_dict(experience.state_dict())
+    assert torch.equal(again.size, experience.size)
+    assert torch.equal(again.data[:, :7], experience.data[:, :7])
+    assert torch.equal(again.priority[:, :7], experience.priority[:, :7])
