@@ -29,12 +29,12 @@ class AgentConfig:
     """Upper bound of training steps after one episode."""
     dyna_max_walk: int = 4
     """The model walks 0 to this many random steps from a visited state before its sampled action."""
-    priority_exponent: float = 0.6
+    priority_exponent: float = 1.0
     """alpha of prioritized replay: P(i) is proportional to (|TD error| + priority_epsilon) ** alpha."""
     priority_epsilon: float = 1e-3
     """Keeps every transition sampleable after its TD error has shrunk."""
-    input_scale_per_angstrom: float = 0.1
-    """The network sees positions in units of 10 Å, so that tanh units start unsaturated."""
+    input_scale_per_angstrom: float = 1.0
+    """The network sees positions in Å (chosen in the simulation: 0.1 and 0.25 learned more slowly)."""
 
     def __post_init__(self) -> None:
         if self.T_act <= 0:

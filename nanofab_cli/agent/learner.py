@@ -123,6 +123,12 @@ class Agent:
         self.experience.select(rows)
         self.episodes, self.train_steps = self.episodes[rows], self.train_steps[rows]
 
+    def subset(self, rows: torch.Tensor) -> "Agent":
+        """A new agent of the given runs only (this one is unchanged); shares the random generator's state."""
+        agent = Agent.from_state_dict(self.state_dict())
+        agent.select(rows)
+        return agent
+
     def state_dict(self) -> dict:
         """Everything the agent knows, as tensors and plain values (no objects), safe to save and reload."""
         return {

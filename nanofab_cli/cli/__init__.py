@@ -17,9 +17,12 @@ def nanofab() -> None:
 
 
 def _register() -> None:
-    from nanofab_cli.cli import simulate
+    from nanofab_cli.cli import calibrate, lift, report, simulate
 
+    nanofab.add_command(calibrate.calibrate)
+    nanofab.add_command(lift.lift)
     nanofab.add_command(simulate.simulate)
+    nanofab.add_command(report.report)
 
 
 _register()

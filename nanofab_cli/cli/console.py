@@ -72,3 +72,114 @@ class SimulationProgress:
         task = self._tasks[p.variant]
         self._progress.start_task(task)
         self._progress.update(task, completed=p.finished, successes=p.successes, episode=p.episode)
+
+
+_MARKS = {"rupture": "[red]x[/red]", "success": "[green]o[/green]"}
+
+
+class LiftDisplay:
+    """The operator's live view of a lift; one line per episode when there is no terminal."""
+
+    def __init__(self, tip: str, max_episodes: int, live: bool):
+        import time
+
+        self.tip, self.max_episodes, self.live_mode = tip, max_episodes, live
+        self.started = time.monotonic()
+        self._clock = time.monotonic
+        self.state, self.step = "approach", {}
+        self.outcomes: list[str] = []
+        self.rupture_heights: list[float] = []
+        self._live = None
+
+    def __enter__(self):
+        if self.live_mode:
+            from rich.live import Live
+
+            self._live = Live(self._render(), console=console, refresh_per_second=8, transient=False)
+            self._live.__enter__()
+        return self
+
+    def __exit__(self, *exc):
+        if self._live is not None:
+            self._live.update(self._render())
+            self._live.__exit__(*exc)
+
+    def update(self, event) -> None:
+        self.state = event.state.value
+        if event.kind == "step":
+            self.step = event.data
+        elif event.kind == "episode":
+            record = event.data["record"]
+            self.outcomes.append(record["outcome"])
+            if record["outcome"] == "rupture":
+                self.rupture_heights.append(record["final_position"][2])
+            if not self.live_mode:
+                console.print(
+                    f"experiment {record['experiment']} episode {record['episode']}: {record['outcome']} after "
+                    f"{record['steps']} steps at z = {record['final_position'][2]:.1f} Å", markup=False)
+        elif event.kind == "message":
+            console.print(event.data["text"], markup=False)
+        if self._live is not None:
+            self._live.update(self._render())
+
+    def _render(self):
+        from rich.panel import Panel
+
+        s = self.step
+        position = s.get("position", (0.0, 0.0, 0.0))
+        grid = Table.grid(padding=(0, 2))
+        grid.add_column(justify="right", style="bold")
+        grid.add_column()
+        grid.add_row("tip", self.tip)
+        grid.add_row("experiment / episode", f"{s.get('experiment', '-')} / {s.get('episode', '-')} of {self.max_episodes}")
+        grid.add_row("state", self.state)
+        grid.add_row("step", str(s.get("step", 0)))
+        grid.add_row("(x, y, z)", "({:+.2f}, {:+.2f}, {:+.2f}) Å".format(*position))
+        grid.add_row("current", f"{s['current']:.3e} A" if "current" in s else "-")
+        grid.add_row("outcomes", " ".join(_MARKS.get(o, "?") for o in self.outcomes[-60:]) or "-")
+        heights = ", ".join(f"{z:.1f}" for z in self.rupture_heights[-12:])
+        grid.add_row("rupture heights", f"{heights} Å" if heights else "-")
+        grid.add_row("elapsed", f"{self._clock() - self.started:.0f} s")
+        return Panel(grid, title="nanofab lift", expand=False)
+
+
+def lift_summary_table(summary) -> Table:
+    table = Table(title=f"tip {summary.tip}, experiment {summary.experiment}")
+    for column in ("outcome", "episodes", "ruptures", "rupture heights (Å)", "note"):
+        table.add_column(column)
+    heights = [r["final_position"][2] for r in summary.episode_records if r["outcome"] == "rupture"]
+    label = {"success": "success", "limit": "agent failure (episode limit)", "stopped": "stopped"}[summary.outcome]
+    table.add_row(label, str(summary.episodes), str(len(heights)),
+                  ", ".join(f"{z:.1f}" for z in heights[-15:]) or "-", summary.reason or "-")
+    return table
+
+
+def report_table(rows: Sequence[tuple[str, dict[str, Any]]], title: str, group_label: str = "agent variant") -> Table:
+    """Per group (variant or tip): experiments, successes, agent failures and median n [Q1-Q3]."""
+    table = Table(title=title)
+    table.add_column(group_label, no_wrap=True)
+    for column in ("experiments", "successes", "agent failures"):
+        table.add_column(column, justify="right")
+    table.add_column("median n [Q1-Q3]", justify="right", no_wrap=True)
+    for name, stats in rows:
+        median = "-" if stats["median"] is None else f"{stats['median']:.1f} [{stats['q1']:.1f}-{stats['q3']:.1f}]"
+        probability = stats["agent_failure_probability"]
+        failures = str(stats["agent_failures"]) + ("" if probability is None else f" ({100 * probability:.0f} %)")
+        table.add_row(name, str(stats["experiments"]), str(stats["successes"]), failures, median)
+    return table
+
+
+def calibration_table(tip: str, report) -> Table:
+    c = report.calibration
+    table = Table(title=f"calibration of tip {tip}")
+    table.add_column("quantity")
+    table.add_column("value", justify="right")
+    table.add_row("bonded current at the origin", f"{c.baseline_current_amps:.4g} A")
+    table.add_row("noise (relative std.)", f"{c.noise_fraction:.1%}")
+    table.add_row("rupture threshold (drop factor)", f"{c.rupture_factor:.3g}")
+    table.add_row("success height", f"{c.success_height_angstrom:g} Å")
+    table.add_row("setpoint read-back error", f"{report.readback_error_angstrom:.2g} Å")
+    table.add_row("readings", str(report.readings))
+    table.add_row("instruments", report.description)
+    table.add_row("measured", c.measured_at or "-")
+    return table

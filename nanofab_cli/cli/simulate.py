@@ -23,7 +23,9 @@ AGENT_CHOICES = ("both", "model-based", "rupture-avoidance", "baseline", "all")
               help="A run that has not succeeded after this many episodes is an agent failure.")
 @click.option("--seed", type=int, default=0, show_default=True, help="The same seed gives the same results.")
 @click.option("--out", type=click.Path(path_type=Path, dir_okay=False), help="Write the results file (JSON) here.")
-def simulate(runs, agent, trajectory, tip_strength, max_episodes, seed, out) -> None:
+@click.option("--save-agent", type=click.Path(path_type=Path, file_okay=False),
+              help="Save the first run to succeed as a pretrained agent (profile folder), e.g. profiles/pretrained.")
+def simulate(runs, agent, trajectory, tip_strength, max_episodes, seed, out, save_agent) -> None:
     """Run many independent agents at once against the synthetic corridor task."""
     from drivers.simulated.corridor import TrajectoryError
     from nanofab_cli.simulation import job
@@ -33,13 +35,20 @@ def simulate(runs, agent, trajectory, tip_strength, max_episodes, seed, out) -> 
         corridor = job.build_corridor(settings)
         if out is not None:
             job.check_writable(out)
+        if save_agent is not None and len(settings.variants) != 1:
+            raise ValueError("--save-agent needs a single --agent variant, not all")
     except (TrajectoryError, ValueError) as exc:
         fail(str(exc))
     source = "built-in trajectory" if trajectory is None else str(trajectory)
     console.print(f"simulate: {runs} run(s) of {agent}, corridor around the {source}, tip strength {tip_strength:g}, seed {seed}")
     with SimulationProgress(settings.variants, runs) as on_progress:
-        outcome = job.run(settings, corridor, on_progress)
+        outcome = job.run(settings, corridor, on_progress, save_agent_to=save_agent)
     console.print(variant_table(outcome.table_rows(), title=f"Episodes to success, {runs} runs (Fig. 2D)"))
     if out is not None:
         outcome.save(out)
         console.print(f"results written to {out}")
+    if save_agent is not None:
+        if outcome.saved_agent:
+            console.print(f"pretrained agent written to {save_agent}")
+        else:
+            fail(f"no run succeeded, so no agent was written to {save_agent}", code=1)

@@ -67,6 +67,7 @@ class SimulationOutcome:
     settings: SimulateSettings
     results: list[VariantResult] = field(default_factory=list)
     wall_time_s: float = 0.0
+    saved_agent: bool | None = None
 
     def table_rows(self) -> list[tuple[str, dict[str, Any], float]]:
         return [(r.variant, episode_statistics([run.n for run in r.runs]), r.wall_time_s) for r in self.results]
@@ -81,14 +82,26 @@ class SimulationOutcome:
 
 
 def run(
-    settings: SimulateSettings, corridor: Corridor, on_progress: Callable[[Progress], None] | None = None
+    settings: SimulateSettings,
+    corridor: Corridor,
+    on_progress: Callable[[Progress], None] | None = None,
+    save_agent_to: Path | None = None,
 ) -> SimulationOutcome:
-    """Every requested variant, each as one batched computation of all its runs, with the same seed."""
+    """Every requested variant, each as one batched computation of all its runs, with the same seed.
+
+    With `save_agent_to`, the first run to succeed is written there as a pretrained agent (P-agent).
+    """
+    from nanofab_cli.simulation.pretrained import FirstSuccess, save_agent
+
     started = time.perf_counter()
     outcome = SimulationOutcome(settings)
+    keeper = FirstSuccess() if save_agent_to is not None else None
     for variant in settings.variants:
         outcome.results.append(
-            simulate_variant(variant, settings.runs, corridor, settings.max_episodes, settings.seed, on_progress=on_progress)
+            simulate_variant(variant, settings.runs, corridor, settings.max_episodes, settings.seed,
+                             on_progress=on_progress, on_success=keeper)
         )
     outcome.wall_time_s = time.perf_counter() - started
+    if keeper is not None:
+        outcome.saved_agent = save_agent(save_agent_to, keeper, settings.as_dict())
     return outcome

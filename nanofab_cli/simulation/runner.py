@@ -67,6 +67,7 @@ def simulate_variant(
     seed: int = 0,
     base_config: AgentConfig | None = None,
     on_progress: Callable[[Progress], None] | None = None,
+    on_success: Callable[[int, Agent], None] | None = None,
 ) -> VariantResult:
     """Advance `runs` agents of one variant together until each succeeds or reaches max_episodes."""
     started = time.perf_counter()
@@ -109,6 +110,9 @@ def simulate_variant(
                 record.success_trajectory = _angstrom(trajectory[row, : int(lengths[row]) + 1])
             if run == showcase.run:
                 showcase.trajectories.append(_angstrom(trajectory[row, : int(lengths[row]) + 1]))
+        if on_success is not None:
+            for row in success.nonzero().squeeze(1).tolist():
+                on_success(int(run_ids[row]), agent.subset(torch.tensor([row])))
         keep = ~success
         finished += int(success.sum())
         if episode == max_episodes:

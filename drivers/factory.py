@@ -1,0 +1,221 @@
+"""The only place that turns a station description into driver objects, simulated or real."""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+from drivers.audit import AuditLog
+from drivers.composite_source import CompositeSource
+from drivers.current_readout import CurrentReadout
+from drivers.keysight_b2900 import B2900Source
+from drivers.keysight_dmm import READ as KEYSIGHT_READ
+from drivers.keysight_dmm import KeysightDmm
+from drivers.protocols import JunctionReadout, Positioner, VoltageSource
+from drivers.safety import Axis, ChannelLimits, OffsetEnvelope, PiezoPositioner
+from drivers.scpi_generic import GenericDmm, GenericSource
+from drivers.simulated.corridor import Corridor, builtin_trajectory
+from drivers.simulated.junction import SimulatedJunction, SimulatedReadout, SimulatedSource
+from drivers.sr570 import SERIAL_SETTINGS, SR570
+from drivers.station import InstrumentConfig, SR570Config, StationConfig
+from drivers.transport import DryRunTransport, SerialTransport, VisaTransport, check_identity, resource_manager
+
+log = logging.getLogger(__name__)
+
+# The simulated microscope's piezo offsets: calibration and limits in the form a station file gives them.
+SIMULATED_ANGSTROM_PER_VOLT = {"x": 20.0, "y": 20.0, "z": 5.0}
+SIMULATED_LIMITS = {
+    "x": ChannelLimits(-2.0, 2.0, max_step_volts=0.01, max_slew_volts_per_s=1.0),
+    "y": ChannelLimits(-2.0, 2.0, max_step_volts=0.01, max_slew_volts_per_s=1.0),
+    "z": ChannelLimits(-0.5, 4.0, max_step_volts=0.01, max_slew_volts_per_s=1.0),
+}
+
+
+@dataclass(frozen=True)
+class SimulatedStation:
+    """A simulated microscope: the corridor it ruptures by, and its seed."""
+
+    trajectory: np.ndarray | None = None
+    tip_strength: float = 1.0
+    seed: int = 0
+    sleep: Callable[[float], None] = field(default=lambda seconds: None, compare=False)
+
+
+@dataclass
+class Microscope:
+    """A positioner and a junction readout, and what they are."""
+
+    positioner: Positioner
+    readout: JunctionReadout
+    description: str
+    simulated: bool
+    sources: list[VoltageSource] = field(default_factory=list)
+    closers: list[Callable[[], None]] = field(default_factory=list)
+    """Released after the sources: the readout's instruments, the audit log."""
+    settings: dict[str, Any] = field(default_factory=dict)
+    """What was found and set at connect (identities, amplifier gain, audit log), for the run's record."""
+
+    def close(self) -> None:
+        """Return the offsets to the origin, then release the instruments (each, even if one fails)."""
+        try:
+            self.positioner.return_to_origin()
+        finally:
+            for release in [source.close for source in self.sources] + list(self.closers):
+                try:
+                    release()
+                except Exception as exc:
+                    log.warning("releasing an instrument failed: %s", exc)
+
+    def __enter__(self) -> "Microscope":
+        return self
+
+    def __exit__(self, *exc_info) -> None:
+        self.close()
+
+
+def open_simulated(station: SimulatedStation) -> Microscope:
+    """The simulated microscope, through the same envelope and positioner as real instruments."""
+    points = builtin_trajectory() if station.trajectory is None else station.trajectory
+    corridor = Corridor(points, station.tip_strength)
+    junction = SimulatedJunction(corridor, seed=station.seed)
+    source = SimulatedSource(junction, SIMULATED_ANGSTROM_PER_VOLT)
+    envelope = OffsetEnvelope(source, SIMULATED_LIMITS, sleep=station.sleep)
+    axes = {a: Axis(a, SIMULATED_ANGSTROM_PER_VOLT[a]) for a in ("x", "y", "z")}
+    where = "built-in corridor" if station.trajectory is None else "corridor of the given trajectory"
+    return Microscope(
+        positioner=PiezoPositioner(envelope, axes),
+        readout=SimulatedReadout(junction),
+        description=f"simulated microscope ({where}, tip strength {station.tip_strength:g}, seed {station.seed})",
+        simulated=True,
+        sources=[source],
+    )
+
+
+def open_microscope(
+    station,
+    audit_path: str | Path | None = None,
+    dry_run: bool = False,
+    sleep: Callable[[float], None] = time.sleep,
+) -> Microscope:
+    """Driver objects for a station: a SimulatedStation, or a StationConfig of real instruments.
+
+    For real instruments, every command is appended to the audit log at `audit_path` (the run's
+    folder); `dry_run` sends nothing and logs what it would send. On any failure while connecting,
+    whatever was opened is closed again.
+    """
+    if isinstance(station, SimulatedStation):
+        return open_simulated(station)
+    if isinstance(station, StationConfig):
+        return open_instruments(station, audit_path=audit_path, dry_run=dry_run, sleep=sleep)
+    raise TypeError(f"unsupported station {type(station).__name__}")
+
+
+def open_instruments(
+    station: StationConfig,
+    audit_path: str | Path | None = None,
+    dry_run: bool = False,
+    sleep: Callable[[float], None] = time.sleep,
+) -> Microscope:
+    """Connect the station's instruments: sources -> OffsetEnvelope -> PiezoPositioner, DMM / gain -> readout."""
+    if audit_path is None and not dry_run:
+        log.warning("no audit log: the commands sent to %s are not recorded", station.path)
+    audit = AuditLog(audit_path)
+    opened: list[Callable[[], None]] = []
+    released_last: list[Callable[[], None]] = [audit.close]
+    settings: dict[str, Any] = {"station": station.path, "dry_run": dry_run,
+                                "audit_log": None if audit_path is None else str(audit_path), "identities": {}}
+    manager = None
+
+    def connect(inst: InstrumentConfig, replies: dict[str, str] | None = None):
+        nonlocal manager
+        if dry_run:
+            transport = DryRunTransport(inst.name, audit, {"*IDN?": f"{inst.expected_idn} (dry run)", **(replies or {})})
+        else:
+            if manager is None:
+                manager = resource_manager(station.visa_backend)
+                released_last.insert(0, manager.close)
+            transport = VisaTransport(manager, inst.name, inst.address, audit, inst.timeout_ms,
+                                      inst.read_termination, inst.write_termination)
+        opened.append(transport.close)
+        identity = check_identity(transport, inst.expected_idn)
+        settings["identities"][inst.name] = identity
+        log.info("%s: %s at %s", inst.name, identity, inst.address)
+        return transport, identity
+
+    try:
+        routes = {}
+        limits = {}
+        for name in station.source_instruments():
+            inst = station.instruments[name]
+            axes = [a for a in station.axes.values() if a.instrument == name]
+            limit_volts = {a.channel: max(abs(a.limits.min_volts), abs(a.limits.max_volts)) for a in axes}
+            transport, identity = connect(inst)  # a dry run finds every output off
+            if inst.driver == "keysight_b2900":
+                source = B2900Source(transport, limit_volts, identity)
+            else:
+                source = GenericSource(transport, inst.commands, limit_volts)
+            source.configure()
+            for a in axes:
+                routes[a.channel_id] = (source, a.channel)
+                limits[a.channel_id] = a.limits
+        composite = CompositeSource(routes)
+        envelope = OffsetEnvelope(composite, limits, sleep=sleep)
+        positioner = PiezoPositioner(
+            envelope, {a.axis: Axis(a.channel_id, a.angstrom_per_volt) for a in station.axes.values()}
+        )
+
+        readout_config = station.readout
+        amplifier = readout_config.amplifier
+        if isinstance(amplifier, SR570Config):
+            if dry_run:
+                link = DryRunTransport("amplifier", audit)
+            else:
+                link = SerialTransport("amplifier", amplifier.port, audit, **SERIAL_SETTINGS)
+            opened.append(link.close)
+            preamp = SR570(link, pause=sleep)
+            setting = preamp.configure(amplifier.sensitivity, amplifier.invert)
+            gain = setting.gain_volts_per_amp
+            amplifier_text = setting.describe()
+            settings["amplifier"] = {"driver": "sr570", "sensitivity": setting.sensitivity,
+                                     "invert": setting.invert, "commands": list(setting.commands)}
+        else:
+            gain = amplifier.gain_volts_per_amp
+            amplifier_text = f"fixed gain {gain:.3g} V/A"
+            settings["amplifier"] = {"driver": None}
+        settings["amplifier"]["gain_volts_per_amp"] = gain
+
+        dmm_config = station.instruments[readout_config.dmm]
+        read_query = KEYSIGHT_READ if dmm_config.driver == "keysight_dmm" else dmm_config.commands.read_volts
+        transport, identity = connect(dmm_config, {read_query: f"{1e-9 * gain:+.8E}"})  # dry run: 1 nA
+        if dmm_config.driver == "keysight_dmm":
+            dmm = KeysightDmm(transport, readout_config.nplc, readout_config.range_volts, identity)
+        else:
+            dmm = GenericDmm(transport, dmm_config.commands, readout_config.nplc, readout_config.range_volts)
+        dmm.configure()
+        readout = CurrentReadout(dmm, gain)
+    except BaseException:
+        for release in reversed(opened):
+            try:
+                release()
+            except Exception as exc:
+                log.warning("closing after a failed connect: %s", exc)
+        for release in released_last:
+            release()
+        raise
+
+    where = ", ".join(f"{a.axis} on {a.instrument} ch {a.channel}" for a in station.axes.values())
+    return Microscope(
+        positioner=positioner,
+        readout=readout,
+        description=f"{'dry run of ' if dry_run else ''}station {station.path}: offsets {where}; current via "
+                    f"{readout_config.dmm} and {amplifier_text}",
+        simulated=False,
+        sources=[composite],
+        closers=opened + released_last,  # closing a transport twice is harmless
+        settings=settings,
+    )

@@ -1,0 +1,96 @@
+"""The simulated junction: tunnelling current through a PTCDA molecule bonded to the tip.
+
+It reports a current, never a verdict. While the bond holds, the current falls smoothly with z
+(exponential decay from about 1 nA at the origin at 10 mV bias) with about 10 % multiplicative noise;
+after a rupture it is 100 times lower. The molecule drops back into the layer on rupture, and the
+bond re-forms when the tip is back at the origin. Rupture is decided by the shared corridor criterion
+at every position the tip is moved through.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from drivers.protocols import Position
+from drivers.simulated.corridor import Corridor
+
+BONDING_RADIUS_ANGSTROM = 0.05
+
+
+@dataclass(frozen=True)
+class JunctionModel:
+    bias_volts: float = 0.010
+    current_at_origin_amps: float = 1.0e-9
+    decay_length_angstrom: float = 3.0
+    noise_fraction: float = 0.10
+    ruptured_factor: float = 0.01
+
+
+class SimulatedJunction:
+    """The molecule's state and the current it lets through, given where the tip is."""
+
+    def __init__(self, corridor: Corridor, seed: int = 0, model: JunctionModel = JunctionModel()):
+        self.corridor = corridor
+        self.model = model
+        self.rng = np.random.default_rng(seed)
+        self.bonded = True
+        self.lifted = False
+        self.position: Position = (0.0, 0.0, 0.0)
+
+    def tip_moved(self, position: Position) -> None:
+        """Update the bond for a tip now at `position` (Å)."""
+        self.position = position
+        if math.dist(position, (0.0, 0.0, 0.0)) <= BONDING_RADIUS_ANGSTROM:
+            self.bonded, self.lifted = True, False
+        elif self.bonded and not self.lifted:
+            if not bool(self.corridor.bond_holds(np.asarray(position, dtype=float)[None])[0]):
+                self.bonded = False
+            elif position[2] >= 14.0:
+                self.lifted = True  # out of the layer: the molecule hangs on the tip from now on
+
+    def current(self) -> float:
+        """One noisy current reading in A."""
+        m = self.model
+        z = max(self.position[2], 0.0)
+        level = m.current_at_origin_amps * math.exp(-z / m.decay_length_angstrom)
+        if not self.bonded:
+            level *= m.ruptured_factor
+        return float(level * math.exp(m.noise_fraction * self.rng.standard_normal()))
+
+
+class SimulatedSource:
+    """An in-memory three-channel voltage source whose outputs move the simulated tip."""
+
+    def __init__(self, junction: SimulatedJunction, angstrom_per_volt: dict[str, float], channels=("x", "y", "z")):
+        self.channels = tuple(channels)
+        self.junction = junction
+        self.angstrom_per_volt = dict(angstrom_per_volt)
+        self._volts = {ch: 0.0 for ch in self.channels}
+        self.writes: list[tuple[str, float]] = []
+
+    def write_voltage(self, channel: str, volts: float) -> None:
+        self._volts[channel] = volts
+        self.writes.append((channel, volts))
+        self.junction.tip_moved(tuple(self._volts[ch] * self.angstrom_per_volt[ch] for ch in self.channels))
+
+    def read_voltage(self, channel: str) -> float:
+        return self._volts[channel]
+
+    def close(self) -> None:
+        pass
+
+
+class SimulatedReadout:
+    """The JunctionReadout of the simulated microscope."""
+
+    def __init__(self, junction: SimulatedJunction):
+        self.junction = junction
+
+    def read_current(self) -> float:
+        return self.junction.current()
+
+    def read_frequency_shift(self) -> float | None:
+        return None

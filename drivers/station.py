@@ -1,0 +1,518 @@
+"""The station file: which instruments carry the piezo offsets and read the current, and their limits.
+
+`load_station(path)` reads the YAML into frozen dataclasses and reports every wrong or missing field
+(`FILE: FIELD: reason`, one line each) in one StationError, before any instrument is touched. The
+annotated example is `profiles/station.example.yaml`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import string
+from dataclasses import dataclass
+from pathlib import Path
+from types import MappingProxyType
+from typing import Any, Mapping
+
+import yaml
+
+from drivers import keysight_b2900, keysight_dmm, sr570
+from drivers.errors import StationError
+from drivers.safety import ChannelLimits
+from drivers.scpi_generic import DMM_FIELDS, SOURCE_FIELDS, DmmCommands, SourceCommands
+
+__all__ = ["StationError", "StationConfig", "load_station", "parse_station"]
+
+SOURCE_DRIVERS = ("keysight_b2900", "generic_scpi_source")
+DMM_DRIVERS = ("keysight_dmm", "generic_scpi_dmm")
+DEFAULT_VISA_BACKEND = "@py"
+DEFAULT_TIMEOUT_MS = 2000
+AXES = ("x", "y", "z")
+LIMIT_FIELDS = ("min_volts", "max_volts", "max_step_volts", "max_slew_volts_per_s", "settle_s")
+
+
+@dataclass(frozen=True)
+class InstrumentConfig:
+    """One VISA instrument."""
+
+    name: str
+    driver: str
+    address: str
+    """A VISA resource string, e.g. TCPIP::192.168.1.21::5025::SOCKET."""
+    expected_idn: str
+    """A substring the instrument's *IDN? reply must contain."""
+    timeout_ms: int = DEFAULT_TIMEOUT_MS
+    read_termination: str = "\n"
+    write_termination: str = "\n"
+    commands: SourceCommands | DmmCommands | None = None
+    """The command templates of a generic driver; None for a preset."""
+
+
+@dataclass(frozen=True)
+class AxisConfig:
+    """One piezo axis: the channel that carries its offset, its calibration and the channel's limits."""
+
+    axis: str
+    instrument: str
+    channel: str
+    angstrom_per_volt: float
+    limits: ChannelLimits
+
+    @property
+    def channel_id(self) -> str:
+        """The envelope's name for the channel: `instrument:channel`."""
+        return f"{self.instrument}:{self.channel}"
+
+
+@dataclass(frozen=True)
+class FixedGain:
+    """An amplifier whose gain is set by hand and written in the station file."""
+
+    gain_volts_per_amp: float
+
+
+@dataclass(frozen=True)
+class SR570Config:
+    """An SR570 whose sensitivity the tool sets over RS-232 (and records)."""
+
+    port: str
+    """A serial device (/dev/ttyUSB0, COM3) or a pyserial URL (socket://host:port, loop://)."""
+    sensitivity: str
+    """As the front panel writes it, e.g. "1 nA/V"."""
+    invert: bool = False
+
+    @property
+    def gain_volts_per_amp(self) -> float:
+        return 1.0 / sr570.SENSITIVITIES[sr570.parse_sensitivity(self.sensitivity)][1]
+
+
+@dataclass(frozen=True)
+class ReadoutConfig:
+    """The current readout: a DMM reading the amplifier's output."""
+
+    dmm: str
+    nplc: float
+    range_volts: float | None
+    """The DMM's DC range in V; None for auto range."""
+    amplifier: FixedGain | SR570Config
+
+
+@dataclass(frozen=True)
+class StationConfig:
+    """A station of real instruments."""
+
+    path: str
+    instruments: Mapping[str, InstrumentConfig]
+    axes: Mapping[str, AxisConfig]
+    readout: ReadoutConfig
+    visa_backend: str = DEFAULT_VISA_BACKEND
+
+    def source_instruments(self) -> list[str]:
+        """The instruments that carry offsets, in axis order."""
+        return list(dict.fromkeys(self.axes[a].instrument for a in AXES))
+
+    def with_addresses(self, addresses: Mapping[str, str], amplifier_port: str | None = None) -> "StationConfig":
+        """The same station with some instruments at other addresses (e.g. a virtual lab's ports)."""
+        unknown = set(addresses) - set(self.instruments)
+        if unknown:
+            raise KeyError(f"no such instrument(s) {', '.join(sorted(unknown))}")
+        instruments = {
+            name: dataclasses.replace(inst, address=addresses.get(name, inst.address))
+            for name, inst in self.instruments.items()
+        }
+        readout = self.readout
+        if amplifier_port is not None:
+            if not isinstance(readout.amplifier, SR570Config):
+                raise ValueError("the station's amplifier has no serial port")
+            readout = dataclasses.replace(readout, amplifier=dataclasses.replace(readout.amplifier, port=amplifier_port))
+        return dataclasses.replace(self, instruments=MappingProxyType(instruments), readout=readout)
+
+
+def load_station(path: str | Path) -> StationConfig:
+    """Read and check a station file; StationError lists every problem as `FILE: FIELD: reason`."""
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except FileNotFoundError:
+        raise StationError([f"{path}: no such station file"]) from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise StationError([f"{path}: cannot be read ({exc.__class__.__name__})"]) from None
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f"line {mark.line + 1}" if mark is not None else "YAML"
+        raise StationError([f"{path}: {where}: not valid YAML ({getattr(exc, 'problem', None) or exc})"]) from None
+    return parse_station(data, str(path))
+
+
+def parse_station(data: Any, source: str = "<station>") -> StationConfig:
+    """A station from already-parsed YAML; `source` names it in the errors."""
+    return _Reader(source).station(data)
+
+
+class _Reader:
+    def __init__(self, source: str):
+        self.source = source
+        self.problems: list[str] = []
+
+    def problem(self, field: str, reason: str) -> None:
+        self.problems.append(f"{self.source}: {field}: {reason}")
+
+    # --- small readers: each reports its own problem and returns None when the value is unusable
+
+    def mapping(self, data: Any, field: str, allowed: tuple[str, ...] | None = None) -> dict | None:
+        if not isinstance(data, dict):
+            self.problem(field, f"must be a mapping, found {_kind(data)}")
+            return None
+        if allowed is not None:
+            for key in data:
+                if key not in allowed:
+                    self.problem(_join(field, str(key)),
+                                 f"unknown field (expected one of {', '.join(allowed)})")
+        return data
+
+    def text(self, data: dict, key: str, field: str, required: bool = True, default: str | None = None) -> str | None:
+        if key not in data or data[key] is None:
+            if required:
+                self.problem(_join(field, key), "missing")
+            return default
+        value = data[key]
+        if not isinstance(value, str) or not value.strip():
+            self.problem(_join(field, key), f"must be a non-empty string, found {_kind(value)}")
+            return None
+        return value
+
+    def number(self, data: dict, key: str, field: str, required: bool = True, default: float | None = None) -> float | None:
+        if key not in data or data[key] is None:
+            if required:
+                self.problem(_join(field, key), "missing")
+            return default
+        value = data[key]
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+            self.problem(_join(field, key), f"must be a number, found {_kind(value)}")
+            return None
+        return float(value)
+
+    # --- the sections
+
+    def station(self, data: Any) -> StationConfig:
+        top = self.mapping(data, "", ("visa_backend", "instruments", "axes", "current_readout"))
+        if top is None:
+            self.problems = [f"{self.source}: the station file must be a mapping, found {_kind(data)}"]
+            raise StationError(self.problems)
+        backend = self.text(top, "visa_backend", "", required=False, default=DEFAULT_VISA_BACKEND)
+        instruments = self.instruments(top.get("instruments"))
+        axes = self.axes(top.get("axes"), instruments)
+        readout = self.readout(top.get("current_readout"), instruments)
+        if self.problems:
+            raise StationError(self.problems)
+        return StationConfig(
+            path=self.source,
+            instruments=MappingProxyType(instruments),
+            axes=MappingProxyType(axes),
+            readout=readout,
+            visa_backend=backend,
+        )
+
+    def instruments(self, data: Any) -> dict[str, InstrumentConfig]:
+        if data is None:
+            self.problem("instruments", "missing")
+            return {}
+        section = self.mapping(data, "instruments")
+        if section is None:
+            return {}
+        result = {}
+        for name, entry in section.items():
+            field = f"instruments.{name}"
+            keys = ("driver", "address", "expected_idn", "timeout_ms", "read_termination", "write_termination", "commands")
+            entry = self.mapping(entry, field, keys)
+            if entry is None:
+                continue
+            driver = self.text(entry, "driver", field)
+            if driver is not None and driver not in SOURCE_DRIVERS + DMM_DRIVERS:
+                self.problem(f"{field}.driver", f"unknown driver {driver!r} (expected one of {', '.join(SOURCE_DRIVERS + DMM_DRIVERS)})")
+                driver = None
+            address = self.text(entry, "address", field)
+            if address is not None:
+                reason = _address_problem(address)
+                if reason:
+                    self.problem(f"{field}.address", reason)
+            expected_idn = self.text(entry, "expected_idn", field)
+            timeout = self.number(entry, "timeout_ms", field, required=False, default=DEFAULT_TIMEOUT_MS)
+            if timeout is not None and not (1 <= timeout <= 600_000 and timeout == int(timeout)):
+                self.problem(f"{field}.timeout_ms", f"must be a whole number of ms between 1 and 600000, found {timeout:g}")
+            terminations = {}
+            for key in ("read_termination", "write_termination"):
+                value = entry.get(key, "\n")
+                if not isinstance(value, str):
+                    self.problem(f"{field}.{key}", f"must be a string such as \"\\n\", found {_kind(value)}")
+                terminations[key] = value
+            commands = None
+            if driver in ("generic_scpi_source", "generic_scpi_dmm"):
+                commands = self.commands(entry.get("commands"), f"{field}.commands", driver)
+            elif driver is not None and "commands" in entry:
+                self.problem(f"{field}.commands", f"only generic drivers take command templates; {driver} has its own")
+            if None not in (driver, address, expected_idn, timeout):
+                result[name] = InstrumentConfig(
+                    name=str(name), driver=driver, address=address, expected_idn=expected_idn,
+                    timeout_ms=int(timeout), commands=commands, **terminations,
+                )
+            else:
+                result[name] = None  # known, but unusable: references to it are not reported again
+        return result
+
+    def commands(self, data: Any, field: str, driver: str) -> SourceCommands | DmmCommands | None:
+        if data is None:
+            self.problem(field, f"missing: a {driver} needs its command templates")
+            return None
+        fields = SOURCE_FIELDS if driver == "generic_scpi_source" else DMM_FIELDS
+        allowed = tuple(fields) + ("error_query",)
+        data = self.mapping(data, field, allowed)
+        if data is None:
+            return None
+        required = ("set_volts", "get_volts") if driver == "generic_scpi_source" else ("read_volts",)
+        values: dict[str, Any] = {}
+        ok = True
+        for key in allowed:
+            if key not in data:
+                if key in required:
+                    self.problem(f"{field}.{key}", "missing")
+                    ok = False
+                continue
+            templates = data[key]
+            if key == "setup":
+                if not isinstance(templates, list):
+                    self.problem(f"{field}.setup", f"must be a list of commands, found {_kind(templates)}")
+                    ok = False
+                    continue
+            else:
+                templates = [templates]
+            for i, template in enumerate(templates):
+                where = f"{field}.{key}" + (f"[{i}]" if key == "setup" else "")
+                reason = _template_problem(template, fields.get(key, set()))
+                if reason:
+                    self.problem(where, reason)
+                    ok = False
+            values[key] = tuple(templates) if key == "setup" else templates[0]
+        if not ok:
+            return None
+        return SourceCommands(**values) if driver == "generic_scpi_source" else DmmCommands(**values)
+
+    def axes(self, data: Any, instruments: dict) -> dict[str, AxisConfig]:
+        if data is None:
+            self.problem("axes", "missing")
+            return {}
+        section = self.mapping(data, "axes", AXES)
+        if section is None:
+            return {}
+        result = {}
+        used: dict[tuple[str, str], str] = {}
+        for axis in AXES:
+            field = f"axes.{axis}"
+            if axis not in section:
+                self.problem(field, "missing (every axis x, y, z needs a channel)")
+                continue
+            entry = self.mapping(section[axis], field, ("instrument", "channel", "angstrom_per_volt") + LIMIT_FIELDS)
+            if entry is None:
+                continue
+            name = self.text(entry, "instrument", field)
+            inst = None
+            if name is not None:
+                if name not in instruments:
+                    self.problem(f"{field}.instrument", f"no instrument {name!r} under instruments")
+                else:
+                    inst = instruments[name]
+                    if inst is not None and inst.driver not in SOURCE_DRIVERS:
+                        self.problem(f"{field}.instrument", f"{name} is a {inst.driver}, not a voltage source")
+                        inst = None
+            channel = self.channel(entry, field, inst)
+            if name is not None and channel is not None:
+                if (name, channel) in used:
+                    self.problem(f"{field}.channel", f"{name} channel {channel} already carries axis {used[name, channel]}")
+                used[name, channel] = axis
+            apv = self.number(entry, "angstrom_per_volt", field)
+            if apv == 0.0:
+                self.problem(f"{field}.angstrom_per_volt", "must not be 0")
+                apv = None
+            limits = self.limits(entry, field, inst)
+            if None not in (name, channel, apv, limits):
+                result[axis] = AxisConfig(axis, name, channel, apv, limits)
+        return result
+
+    def channel(self, entry: dict, field: str, inst: InstrumentConfig | None) -> str | None:
+        if "channel" not in entry or entry["channel"] is None:
+            self.problem(f"{field}.channel", "missing")
+            return None
+        value = entry["channel"]
+        if inst is not None and inst.driver == "keysight_b2900":
+            if isinstance(value, bool) or value not in range(1, keysight_b2900.CHANNELS_MAX + 1):
+                self.problem(f"{field}.channel", f"a B2900 channel is 1 or 2, found {value!r}")
+                return None
+        elif isinstance(value, bool) or not isinstance(value, (int, str)) or str(value).strip() == "":
+            self.problem(f"{field}.channel", f"must be a channel number or name, found {_kind(value)}")
+            return None
+        return str(value)
+
+    def limits(self, entry: dict, field: str, inst: InstrumentConfig | None) -> ChannelLimits | None:
+        values = {key: self.number(entry, key, field, required=(key != "settle_s"), default=0.0 if key == "settle_s" else None)
+                  for key in LIMIT_FIELDS}
+        lo, hi, step, slew, settle = (values[k] for k in LIMIT_FIELDS)
+        ok = None not in values.values()
+        if lo is not None and lo > 0:
+            self.problem(f"{field}.min_volts", f"must be <= 0 V: the limits must include 0 V, the origin (found {lo:g})")
+            ok = False
+        if hi is not None and hi < 0:
+            self.problem(f"{field}.max_volts", f"must be >= 0 V: the limits must include 0 V, the origin (found {hi:g})")
+            ok = False
+        if lo is not None and hi is not None and lo == hi:
+            self.problem(f"{field}.max_volts", "equals min_volts: the channel could never move")
+            ok = False
+        for key, value in (("max_step_volts", step), ("max_slew_volts_per_s", slew)):
+            if value is not None and not value > 0:
+                self.problem(f"{field}.{key}", f"must be positive, found {value:g}")
+                ok = False
+        if settle is not None and settle < 0:
+            self.problem(f"{field}.settle_s", f"must not be negative, found {settle:g}")
+            ok = False
+        if ok and inst is not None and inst.driver == "keysight_b2900":
+            largest = keysight_b2900.VOLTAGE_RANGES_VOLTS[-1]
+            if max(abs(lo), abs(hi)) > largest:
+                self.problem(f"{field}.max_volts" if abs(hi) >= abs(lo) else f"{field}.min_volts",
+                             f"beyond the B2900's largest range, {largest:g} V")
+                ok = False
+        if not ok:
+            return None
+        return ChannelLimits(lo, hi, max_step_volts=step, max_slew_volts_per_s=slew, settle_s=settle)
+
+    def readout(self, data: Any, instruments: dict) -> ReadoutConfig | None:
+        field = "current_readout"
+        if data is None:
+            self.problem(field, "missing")
+            return None
+        entry = self.mapping(data, field, ("dmm", "nplc", "range_volts", "amplifier"))
+        if entry is None:
+            return None
+        name = self.text(entry, "dmm", field)
+        inst = None
+        if name is not None:
+            if name not in instruments:
+                self.problem(f"{field}.dmm", f"no instrument {name!r} under instruments")
+                name = None
+            else:
+                inst = instruments[name]
+                if inst is not None and inst.driver not in DMM_DRIVERS:
+                    self.problem(f"{field}.dmm", f"{name} is a {inst.driver}, not a DMM")
+                    name = None
+        preset = inst is not None and inst.driver == "keysight_dmm"
+        nplc = self.number(entry, "nplc", field)
+        if nplc is not None and (nplc not in keysight_dmm.NPLC_CHOICES if preset else not nplc > 0):
+            choices = ", ".join(f"{n:g}" for n in keysight_dmm.NPLC_CHOICES)
+            self.problem(f"{field}.nplc", f"{nplc:g} is not offered (choose one of {choices})" if preset else "must be positive")
+            nplc = None
+        range_volts: float | None = None
+        range_ok = True
+        raw = entry.get("range_volts")
+        if raw is None:
+            self.problem(f"{field}.range_volts", "missing (a range in V, or AUTO)")
+            range_ok = False
+        elif isinstance(raw, str) and raw.strip().upper() == "AUTO":
+            range_volts = None
+        else:
+            range_volts = self.number(entry, "range_volts", field)
+            if range_volts is None:
+                range_ok = False
+            elif preset and range_volts not in keysight_dmm.RANGES_VOLTS:
+                ranges = ", ".join(f"{r:g}" for r in keysight_dmm.RANGES_VOLTS)
+                self.problem(f"{field}.range_volts", f"no {range_volts:g} V range (choose one of {ranges}, or AUTO)")
+                range_ok = False
+            elif not range_volts > 0:
+                self.problem(f"{field}.range_volts", "must be positive, or AUTO")
+                range_ok = False
+        amplifier = self.amplifier(entry.get("amplifier"), f"{field}.amplifier")
+        if None in (name, nplc, amplifier) or not range_ok:
+            return None
+        return ReadoutConfig(name, nplc, range_volts, amplifier)
+
+    def amplifier(self, data: Any, field: str) -> FixedGain | SR570Config | None:
+        if data is None:
+            self.problem(field, "missing (gain_volts_per_amp, or driver: sr570 with port and sensitivity)")
+            return None
+        entry = self.mapping(data, field, ("gain_volts_per_amp", "driver", "port", "sensitivity", "invert"))
+        if entry is None:
+            return None
+        if "driver" not in entry:
+            extra = [k for k in ("port", "sensitivity", "invert") if k in entry]
+            if extra:
+                self.problem(f"{field}.{extra[0]}", "only an amplifier with a driver takes it; add driver: sr570, or remove it")
+            gain = self.number(entry, "gain_volts_per_amp", field)
+            if gain == 0.0:
+                self.problem(f"{field}.gain_volts_per_amp", "must not be 0")
+                return None
+            return None if gain is None else FixedGain(gain)
+        driver = self.text(entry, "driver", field)
+        if driver != "sr570":
+            if driver is not None:
+                self.problem(f"{field}.driver", f"unknown amplifier driver {driver!r} (expected sr570)")
+            return None
+        if "gain_volts_per_amp" in entry:
+            self.problem(f"{field}.gain_volts_per_amp", "an SR570's gain is its sensitivity; remove the fixed gain")
+        port = self.text(entry, "port", field)
+        sensitivity = self.text(entry, "sensitivity", field)
+        if sensitivity is not None:
+            try:
+                sensitivity = sr570.SENSITIVITIES[sr570.parse_sensitivity(sensitivity)][0]
+            except ValueError as exc:
+                self.problem(f"{field}.sensitivity", str(exc))
+                sensitivity = None
+        invert = entry.get("invert", False)
+        if not isinstance(invert, bool):
+            self.problem(f"{field}.invert", f"must be true or false, found {_kind(invert)}")
+            invert = None
+        if None in (port, sensitivity, invert):
+            return None
+        return SR570Config(port, sensitivity, invert)
+
+
+def _join(field: str, key: str) -> str:
+    return f"{field}.{key}" if field else key
+
+
+def _kind(value: Any) -> str:
+    if value is None:
+        return "nothing"
+    if isinstance(value, (dict, list)):
+        return f"a {'mapping' if isinstance(value, dict) else 'list'}"
+    return repr(value)
+
+
+def _address_problem(address: str) -> str | None:
+    from pyvisa import rname
+
+    try:
+        rname.parse_resource_name(address)
+    except Exception as exc:  # InvalidResourceName, or a parser error on odd input
+        return f"not a VISA resource string ({exc.__class__.__name__}); e.g. TCPIP::192.168.1.21::5025::SOCKET"
+    return None
+
+
+_SAMPLE_VALUES = {"channel": "1", "volts": 0.0125, "nplc": "1", "range": "10"}
+
+
+def _template_problem(template: Any, allowed: set[str]) -> str | None:
+    if not isinstance(template, str) or not template.strip():
+        return f"must be a command string, found {_kind(template)}"
+    try:
+        names = {name for _, name, _, _ in string.Formatter().parse(template) if name is not None}
+    except ValueError as exc:
+        return f"not a valid template ({exc}); write a literal brace as {{{{ or }}}}"
+    unknown = names - allowed
+    if unknown:
+        fields = ", ".join("{" + f + "}" for f in sorted(allowed)) or "none"
+        return f"unknown field {{{sorted(unknown)[0]}}} (fields here: {fields})"
+    try:
+        template.format(**_SAMPLE_VALUES)
+    except (ValueError, TypeError, KeyError, IndexError) as exc:
+        return f"not a valid template ({exc})"
+    return None

@@ -1,0 +1,51 @@
+"""nanofab calibrate: measure a tip's bonded current, noise and rupture threshold, and keep them."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+
+from nanofab_cli.cli.console import calibration_table, console, fail
+
+
+@click.command()
+@click.option("--tip", required=True, help="The tip whose calibration to measure.")
+@click.option("--station", type=click.Path(path_type=Path, dir_okay=False, exists=True),
+              help="Station configuration of real instruments; without it, the simulated microscope.")
+@click.option("--profiles", "profiles_root", type=click.Path(path_type=Path, file_okay=False),
+              envvar="NANOFAB_PROFILES", default="profiles", show_default=True, help="Profiles root (or $NANOFAB_PROFILES).")
+@click.option("--readings", type=click.IntRange(min=10), default=200, show_default=True,
+              help="Current readings at the origin.")
+@click.option("--seed", type=int, default=0, show_default=True, help="Simulated microscope: its seed.")
+@click.option("--dry-run", is_flag=True, help="Real instruments: log every command that would be sent, send none.")
+def calibrate(tip, station, profiles_root, readings, seed, dry_run) -> None:
+    """Connect, check identities and limits, zero the offsets, and calibrate the tip at the origin."""
+    from drivers.errors import DriverError
+    from drivers.factory import SimulatedStation, open_microscope
+    from nanofab_cli.calibration import CalibrationError, measure
+    from nanofab_cli.store import ProfileError, TipStore
+
+    try:
+        store = TipStore.for_tip(profiles_root, tip)
+        target = SimulatedStation(seed=seed) if station is None else _load_station(station)
+        if station is None:
+            console.print(f"calibrate: on the simulated microscope (no --station given; seed {seed})")
+        with store:
+            audit = store.folder / "audit.log"
+            with open_microscope(target, **({} if station is None else {"audit_path": audit, "dry_run": dry_run})) as m:
+                report = measure(m, readings)
+            if dry_run:
+                console.print("dry run: nothing was sent and nothing is stored")
+                return
+            path = store.save_calibration(report.calibration.as_dict())
+    except (ValueError, ProfileError, DriverError, CalibrationError) as exc:
+        fail(str(exc))
+    console.print(calibration_table(tip, report))
+    console.print(f"stored in {path}")
+
+
+def _load_station(path):
+    from drivers.station import load_station
+
+    return load_station(path)

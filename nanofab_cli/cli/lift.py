@@ -1,0 +1,104 @@
+"""nanofab lift: lift one molecule with the tip's agent, episode after episode, keeping what it learns."""
+
+from __future__ import annotations
+
+import signal
+import sys
+from pathlib import Path
+
+import click
+
+from nanofab_cli.cli.console import LiftDisplay, console, fail, lift_summary_table
+
+
+class TerminalOperator:
+    """Asks at the terminal what to do after a pause."""
+
+    def choose(self, reason, last_episode):
+        console.print(f"[bold]paused[/bold]: {reason}. The tip is at the origin and everything is saved.")
+        choices = ["resume", "quit"] + (["discard"] if last_episode else [])
+        if last_episode:
+            console.print(f"  discard = forget episode {last_episode['episode']} ({last_episode['outcome']} after "
+                          f"{last_episode['steps']} steps), e.g. because the tip apex changed")
+        return click.prompt("resume, discard or quit?", type=click.Choice(choices), default="resume")
+
+
+class ScriptOperator:
+    """Without a terminal nothing waits for an answer: the flag decides, else a safe stop."""
+
+    def __init__(self, on_pause: str):
+        self.on_pause = on_pause
+
+    def choose(self, reason, last_episode):
+        console.print(f"paused: {reason}; no terminal to ask, so: {self.on_pause}")
+        return self.on_pause
+
+
+@click.command()
+@click.option("--tip", required=True, help="The tip's name; its memory lives in <profiles>/tips/<TIP>/.")
+@click.option("--agent", type=click.Choice(["pretrained", "fresh"]),
+              help="Start the tip from the shipped pretrained agent (P) or from random weights (R). "
+                   "Without it the tip continues its own memory.")
+@click.option("--replace-memory", is_flag=True, help="Allow --agent to replace an existing memory without asking.")
+@click.option("--profiles", "profiles_root", type=click.Path(path_type=Path, file_okay=False),
+              envvar="NANOFAB_PROFILES", default="profiles", show_default=True, help="Profiles root (or $NANOFAB_PROFILES).")
+@click.option("--station", type=click.Path(path_type=Path, dir_okay=False, exists=True),
+              help="Station configuration of real instruments; without it, the simulated microscope.")
+@click.option("--trajectory", type=click.Path(path_type=Path, dir_okay=False),
+              help="Simulated microscope: corridor around this recorded trajectory (x y z in Å).")
+@click.option("--tip-strength", type=click.FloatRange(min=0, min_open=True), default=1.0, show_default=True,
+              help="Simulated microscope: multiplies both hose radii.")
+@click.option("--seed", type=int, default=0, show_default=True, help="Makes a simulated lift repeatable.")
+@click.option("--max-episodes", type=click.IntRange(min=1), default=150, show_default=True,
+              help="Episodes before the experiment counts as an agent failure.")
+@click.option("--log", "log_path", type=click.Path(path_type=Path, dir_okay=False), help="Append every step as JSON lines.")
+@click.option("--dry-run", is_flag=True, help="Real instruments: log every command that would be sent, send none.")
+@click.option("--on-pause", type=click.Choice(["quit", "resume", "discard"]), default="quit", show_default=True,
+              help="Without a terminal: what a pause does.")
+def lift(tip, agent, replace_memory, profiles_root, station, trajectory, tip_strength, seed, max_episodes,
+         log_path, dry_run, on_pause) -> None:
+    """Lift one molecule out of the layer with the tip's agent (one experiment of several episodes)."""
+    from drivers.errors import DriverError
+    from drivers.simulated.corridor import TrajectoryError
+    from nanofab_cli.episode import session
+    from nanofab_cli.episode.engine import Interrupts
+    from nanofab_cli.store import ProfileError
+
+    interactive = sys.stdin.isatty() and sys.stdout.isatty()
+    request = session.LiftRequest(tip, profiles_root, agent, replace_memory, station, trajectory, tip_strength,
+                                  seed, max_episodes, log_path, dry_run)
+    try:
+        target = session.station_for(request)
+        if station is None:
+            console.print(f"lift: on the simulated microscope (no --station given; seed {seed})")
+        try:
+            opened = session.open_tip(request)
+        except session.MemoryExistsError as exc:
+            if not interactive:
+                raise
+            click.confirm(f"{exc}. Replace it?", abort=True)
+            opened = session.open_tip(session.LiftRequest(**{**request.__dict__, "replace_memory": True}))
+    except (ValueError, TrajectoryError, ProfileError, DriverError) as exc:
+        fail(str(exc))
+    for note in opened.notes:
+        console.print(note)
+    interrupts = Interrupts()
+
+    def on_sigint(signum, frame):
+        interrupts.request()
+        if interrupts.count >= 2:
+            raise KeyboardInterrupt
+        console.print("\ninterrupt: finishing the step in hand, then back to the origin (Ctrl-C again to stop now)")
+
+    previous = signal.signal(signal.SIGINT, on_sigint)
+    operator = TerminalOperator() if interactive else ScriptOperator(on_pause)
+    display = LiftDisplay(tip, max_episodes, live=console.is_terminal)
+    try:
+        with display:
+            summary = session.run_lift(request, opened, target, operator, interrupts, [display.update])
+    except DriverError as exc:
+        fail(f"{exc} (the profile of tip {tip} is intact)", code=3)
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    console.print(lift_summary_table(summary))
+    sys.exit({"success": 0, "limit": 1}.get(summary.outcome, 3))

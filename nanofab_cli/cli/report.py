@@ -1,0 +1,35 @@
+"""nanofab report: tables, JSON and the paper's figures from a simulate results file (or from tips)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import click
+
+from nanofab_cli.cli.console import console, fail, report_table
+
+
+@click.command()
+@click.argument("arguments", nargs=-1, metavar="[RESULTS.json | TIP...]")
+@click.option("--tip", help="Report the experiments of this tip (from its profile).")
+@click.option("--tips", is_flag=True, help="The arguments are tip names, reported side by side: --tips D E F.")
+@click.option("--out", type=click.Path(path_type=Path, file_okay=False), help="Write the figures (PNG) into this folder.")
+@click.option("--format", "output_format", type=click.Choice(("table", "json")), default="table", show_default=True,
+              help="Rich tables, or the statistics as JSON on stdout.")
+def report(arguments, tip, tips, out, output_format) -> None:
+    """Statistics and figures of a `nanofab simulate` results file, or of real tips."""
+    from nanofab_cli.report import job
+    from nanofab_cli.report.groups import ReportError
+
+    try:
+        stats, figures = job.run(arguments, tip, tips, out)
+    except ReportError as exc:
+        fail(str(exc))
+    if output_format == "json":
+        click.echo(json.dumps({**stats.as_dict(), "figures": [str(p) for p in figures]}))
+        return
+    console.print(report_table(job.table_rows(stats), title=f"Episodes to success, {stats.source}",
+                               group_label=stats.group_label))
+    for path in figures:
+        console.print(f"figure written to {path}", markup=False, soft_wrap=True)

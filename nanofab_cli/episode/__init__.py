@@ -1,0 +1,1 @@
+"""The lift state machine: states, the transition table, detection, and the loop."""

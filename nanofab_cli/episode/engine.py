@@ -1,0 +1,311 @@
+"""The lift run engine: one experiment (one molecule) of episodes, as an explicit state machine.
+
+APPROACH -> EPISODE -> RUPTURE | SUCCESS -> RESET -> TRAIN -> APPROACH ... -> DONE, with PAUSED and
+STOPPED reachable from every working state. The engine talks to the microscope only through the
+driver Protocols, to the agent only through its library API, and to the profile only through the store.
+
+Interrupts: the first request (Ctrl-C) lets the step in hand finish, returns the tip to the origin and
+pauses; the episode in progress is abandoned (the agent returns to its last saved state). A second
+request raises KeyboardInterrupt in the caller's signal handler, which ends here in a safe stop.
+"""
+
+from __future__ import annotations
+
+import copy
+import logging
+import time
+from dataclasses import dataclass, field
+from typing import Any, Callable, Protocol
+
+import torch
+
+from drivers.factory import Microscope
+from nanofab_cli.agent import Agent, lattice
+from nanofab_cli.agent.dyna import RUPTURE_REWARD, STEP_REWARD, SUCCESS_REWARD
+from nanofab_cli.episode.detection import Calibration, StepOutcome, classify_step
+from nanofab_cli.episode.states import TERMINAL, State, check_transition
+from nanofab_cli.store import TipMemory, TipStore, now_iso
+
+log = logging.getLogger(__name__)
+
+DEFAULT_MAX_EPISODES = 150
+APPROACH_READS = 20
+"""How many readings APPROACH waits for the bond before it pauses for the operator."""
+APPROACH_INTERVAL_S = 0.05
+
+
+class Operator(Protocol):
+    """Whoever answers when the engine pauses."""
+
+    def choose(self, reason: str, last_episode: dict[str, Any] | None) -> str:
+        """'resume', 'discard' (the last completed episode) or 'quit'."""
+
+
+@dataclass
+class Interrupts:
+    """Counts operator interrupts (Ctrl-C); the CLI's signal handler increments it."""
+
+    count: int = 0
+
+    def request(self) -> None:
+        self.count += 1
+
+    def take(self) -> bool:
+        pending = self.count > 0
+        self.count = 0
+        return pending
+
+
+@dataclass
+class Event:
+    """What the engine reports to its observers (the live display, the step log)."""
+
+    kind: str  # "state", "step", "episode", "message"
+    state: State
+    data: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass
+class LiftSummary:
+    tip: str
+    experiment: int
+    outcome: str  # "success", "limit", "stopped"
+    episodes: int
+    reason: str = ""
+    episode_records: list[dict[str, Any]] = field(default_factory=list)
+
+
+class LiftEngine:
+    """Runs the episodes of one experiment on one microscope with one agent (a batch of one)."""
+
+    def __init__(
+        self,
+        microscope: Microscope,
+        store: TipStore,
+        memory: TipMemory,
+        calibration: Calibration,
+        operator: Operator,
+        interrupts: Interrupts,
+        max_episodes: int = DEFAULT_MAX_EPISODES,
+        observers: list[Callable[[Event], None]] | None = None,
+        sleep: Callable[[float], None] = time.sleep,
+    ):
+        self.microscope = microscope
+        self.store = store
+        self.memory = memory
+        self.calibration = calibration
+        self.operator = operator
+        self.interrupts = interrupts
+        self.max_episodes = max_episodes
+        self.observers = observers or []
+        self.sleep = sleep
+        self.agent = Agent.from_state_dict(memory.agent_state)
+        self.state = State.APPROACH
+        self.reference_current: float | None = calibration.baseline_current_amps
+        self.pause_reason = ""
+        self.stop_reason = ""
+        self._episode: dict[str, Any] | None = None
+
+    # -- plumbing ---------------------------------------------------------------------------------
+
+    def _emit(self, kind: str, **data: Any) -> None:
+        event = Event(kind, self.state, data)
+        for observer in self.observers:
+            observer(event)
+
+    def _go(self, new: State) -> None:
+        check_transition(self.state, new)
+        self.state = new
+        self._emit("state")
+
+    @property
+    def experiment(self) -> dict[str, Any]:
+        running = self.memory.experiment_in_progress
+        assert running is not None, "the engine runs inside an experiment"
+        return running
+
+    def episodes_done(self) -> int:
+        number = self.experiment["number"]
+        return sum(1 for e in self.memory.episodes if e["experiment"] == number)
+
+    # -- the loop ---------------------------------------------------------------------------------
+
+    def run(self) -> LiftSummary:
+        """Run until DONE or STOPPED; the tip is at the origin whatever happens."""
+        handlers = {
+            State.APPROACH: self._approach,
+            State.EPISODE: self._run_episode,
+            State.RUPTURE: self._reset_after_outcome,
+            State.SUCCESS: self._reset_after_outcome,
+            State.RESET: self._reset,
+            State.TRAIN: self._train,
+            State.PAUSED: self._paused,
+        }
+        self._emit("state")
+        try:
+            while self.state not in TERMINAL:
+                handlers[self.state]()
+        except KeyboardInterrupt:
+            self._emit("message", text="second interrupt: stopping now, safely")
+            self.stop_reason = "stopped by a second interrupt"
+            self._abandon_episode()
+            self.state = State.STOPPED
+            self._emit("state")
+        finally:
+            self.microscope.positioner.return_to_origin()
+        experiment = self.memory.experiments[-1] if self.memory.experiments else {"number": 0, "state": "none"}
+        outcome = {"success": "success", "limit": "limit"}.get(experiment["state"], "stopped")
+        records = [e for e in self.memory.episodes if e["experiment"] == experiment["number"]]
+        return LiftSummary(self.memory.tip, experiment["number"], outcome, len(records), self.stop_reason, records)
+
+    def _pause_if_requested(self) -> bool:
+        if self.interrupts.take():
+            self.pause_reason = "interrupted by the operator"
+            self.microscope.positioner.return_to_origin()
+            self._go(State.PAUSED)
+            return True
+        return False
+
+    def _approach(self) -> None:
+        if self._pause_if_requested():
+            return
+        positioner, readout = self.microscope.positioner, self.microscope.readout
+        positioner.return_to_origin()
+        for _ in range(APPROACH_READS):
+            current = readout.read_current()
+            if self.calibration.bonded_at_origin(current, self.reference_current):
+                if self.reference_current is None:
+                    self.reference_current = current
+                self._start_episode(current)
+                self._go(State.EPISODE)
+                return
+            if self._pause_if_requested():
+                return
+            self.sleep(APPROACH_INTERVAL_S)
+        self.pause_reason = (
+            f"the bond did not re-form at the origin ({current:.3g} A after {APPROACH_READS} readings); "
+            "check the tip and the molecule"
+        )
+        self._go(State.PAUSED)
+
+    def _start_episode(self, current: float) -> None:
+        self._episode = {
+            "experiment": self.experiment["number"],
+            "episode": self.episodes_done() + 1,
+            "tip_episode": len(self.memory.episodes) + 1,
+            "started": now_iso(),
+            "t0": time.monotonic(),
+            "index": torch.zeros(1, 3, dtype=torch.long),
+            "current": current,
+            "trajectory": [[0.0, 0.0, 0.0]],
+            "step": 0,
+        }
+
+    def _run_episode(self) -> None:
+        """Steps until a rupture or a success (or a pause)."""
+        episode = self._episode
+        positioner, readout = self.microscope.positioner, self.microscope.readout
+        while True:
+            index = episode["index"]
+            action = self.agent.act(index)
+            new_index = index + lattice.ACTION_STEPS[action]
+            target = tuple(float(v) for v in lattice.to_angstrom(new_index)[0].double())
+            positioner.move_to(target)
+            current = readout.read_current()
+            outcome = classify_step(episode["current"], current, target[2], self.calibration)
+            reward = {StepOutcome.CONTINUE: STEP_REWARD, StepOutcome.RUPTURE: RUPTURE_REWARD,
+                      StepOutcome.SUCCESS: SUCCESS_REWARD}[outcome]
+            terminal = outcome is not StepOutcome.CONTINUE
+            self.agent.observe(index, action, torch.tensor([reward]), new_index, torch.tensor([terminal]),
+                               torch.ones(1, dtype=torch.bool))
+            episode["step"] += 1
+            episode["index"], episode["current"] = new_index, current
+            episode["trajectory"].append([round(v, 4) for v in target])
+            self._emit("step", experiment=episode["experiment"], episode=episode["episode"], step=episode["step"],
+                       position=target, action=lattice.ACTION_NAMES[int(action)], current=current,
+                       reward=reward, outcome=outcome.value)
+            if terminal:
+                self._finish_episode(outcome, target)
+                self._go(State.RUPTURE if outcome is StepOutcome.RUPTURE else State.SUCCESS)
+                return
+            if self._pause_if_requested():
+                self._abandon_episode()
+                return
+
+    def _finish_episode(self, outcome: StepOutcome, final_position) -> None:
+        episode = self._episode
+        record = {
+            "experiment": episode["experiment"],
+            "episode": episode["episode"],
+            "tip_episode": episode["tip_episode"],
+            "outcome": outcome.value,
+            "steps": episode["step"],
+            "final_position": [round(v, 4) for v in final_position],
+            "started": episode["started"],
+            "ended": now_iso(),
+            "duration_s": round(time.monotonic() - episode["t0"], 3),
+            "trajectory": episode["trajectory"],
+        }
+        self.memory.episodes.append(record)
+        self._emit("episode", record=record)
+
+    def _abandon_episode(self) -> None:
+        """Forget an episode that did not end: the agent returns to its last saved state."""
+        if self._episode is not None and self.state in (State.EPISODE, State.PAUSED, State.STOPPED):
+            self.agent.load_state_dict(self.memory.agent_state)
+        self._episode = None
+
+    def _reset_after_outcome(self) -> None:
+        self._go(State.RESET)
+
+    def _reset(self) -> None:
+        self.microscope.positioner.return_to_origin()
+        self._go(State.TRAIN)
+
+    def _train(self) -> None:
+        self.agent.end_episode()
+        self.agent.train()
+        record = self.memory.episodes[-1]
+        experiment = self.experiment
+        finished = record["outcome"] == "success" or record["episode"] >= self.max_episodes
+        if finished:
+            experiment["state"] = "success" if record["outcome"] == "success" else "limit"
+            experiment["ended"] = now_iso()
+            experiment["n"] = record["episode"] if record["outcome"] == "success" else None
+        self.memory.agent_state = self.agent.state_dict()
+        self.store.save(self.memory)
+        self._episode = None
+        if finished:
+            self._go(State.DONE)
+        elif not self._pause_if_requested():
+            self._go(State.APPROACH)
+
+    def _paused(self) -> None:
+        self.microscope.positioner.return_to_origin()
+        last = self.memory.episodes[-1] if self.memory.episodes else None
+        if last is not None and last["experiment"] != self.experiment["number"]:
+            last = None
+        choice = self.operator.choose(self.pause_reason, last)
+        if choice == "resume":
+            self._go(State.APPROACH)
+        elif choice == "discard" and last is not None:
+            self.memory = self.store.step_back()
+            self.agent.load_state_dict(self.memory.agent_state)
+            self._emit("message", text=f"discarded episode {last['episode']}; the agent is as it was before it")
+            self._go(State.APPROACH)
+        else:
+            self.stop_reason = self.pause_reason if choice == "quit" else f"{self.pause_reason}; nothing to discard"
+            self._go(State.STOPPED)
+
+
+def new_experiment(memory: TipMemory) -> dict[str, Any]:
+    """Open the next experiment (molecule) of a tip."""
+    number = (memory.experiments[-1]["number"] + 1) if memory.experiments else 1
+    experiment = {"number": number, "state": "running", "started": now_iso(), "ended": None, "n": None,
+                  "confirmation": None}
+    memory.experiments.append(experiment)
+    return experiment
+
+
+def snapshot(memory: TipMemory) -> TipMemory:
+    return copy.deepcopy(memory)

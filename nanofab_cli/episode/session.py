@@ -1,0 +1,168 @@
+"""The `lift` job: open the tip's memory, open the microscope, run one experiment, keep everything."""
+
+from __future__ import annotations
+
+import json
+import logging
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable
+
+from drivers.factory import SimulatedStation, open_microscope
+from drivers.simulated.corridor import load_trajectory
+from nanofab_cli.agent import Agent, AgentConfig
+from nanofab_cli.episode.detection import Calibration
+from nanofab_cli.episode.engine import (
+    DEFAULT_MAX_EPISODES,
+    Event,
+    Interrupts,
+    LiftEngine,
+    LiftSummary,
+    Operator,
+    new_experiment,
+)
+from nanofab_cli.store import ProfileError, TipMemory, TipStore, load_pretrained
+
+log = logging.getLogger(__name__)
+
+AGENT_ORIGINS = ("pretrained", "fresh")
+
+
+class MemoryExistsError(ProfileError):
+    """The tip has a memory and the request would replace it without confirmation."""
+
+
+@dataclass(frozen=True)
+class LiftRequest:
+    tip: str
+    profiles_root: Path
+    agent: str | None = None
+    """None: continue the tip's memory (or start fresh); 'pretrained' (P-agent) or 'fresh' (R-agent)."""
+    replace_memory: bool = False
+    station: Path | None = None
+    trajectory: Path | None = None
+    tip_strength: float = 1.0
+    seed: int = 0
+    max_episodes: int = DEFAULT_MAX_EPISODES
+    log_path: Path | None = None
+    dry_run: bool = False
+
+
+def starting_memory(tip: str, origin: str, seed: int) -> TipMemory:
+    """A tip memory from the shipped P-agent or from random weights (R-agent), seeded."""
+    if origin == "pretrained":
+        pretrained = load_pretrained()
+        agent = Agent.from_state_dict(pretrained.agent_state)
+        agent.generator.manual_seed(seed)
+        return TipMemory(tip=tip, agent_state=agent.state_dict(), origin="pretrained")
+    return TipMemory(tip=tip, agent_state=Agent(AgentConfig(), runs=1, seed=seed).state_dict(), origin="fresh")
+
+
+@dataclass
+class OpenedTip:
+    store: TipStore
+    memory: TipMemory
+    notes: list[str]
+    """What the operator should be told: resumed, replaced, started."""
+
+
+def open_tip(request: LiftRequest) -> OpenedTip:
+    """Lock the tip, load (or create) its memory and open or resume its experiment; saves before returning."""
+    store = TipStore.for_tip(request.profiles_root, request.tip)
+    store.lock()
+    try:
+        notes: list[str] = []
+        existing = store.load() if store.exists() else None
+        if existing is not None and request.agent is not None and not request.replace_memory:
+            episodes = len(existing.episodes)
+            raise MemoryExistsError(
+                f"tip {request.tip} already has a memory of {episodes} episode(s); "
+                f"confirm, or pass --replace-memory to start it from the {request.agent} agent"
+            )
+        if existing is None or request.agent is not None:
+            origin = request.agent or "fresh"
+            memory = starting_memory(request.tip, origin, request.seed)
+            if existing is not None:
+                memory.episodes, memory.experiments = existing.episodes, existing.experiments
+                memory.created = existing.created
+                if memory.experiment_in_progress:
+                    memory.experiments[-1]["state"] = "abandoned"
+                notes.append(f"tip {request.tip}: memory replaced by the {origin} agent")
+            else:
+                notes.append(f"tip {request.tip}: new memory from the {origin} agent")
+        else:
+            memory = existing
+        running = memory.experiment_in_progress
+        if running is not None:
+            done = sum(1 for e in memory.episodes if e["experiment"] == running["number"])
+            notes.append(f"tip {request.tip}: resuming experiment {running['number']} at episode {done + 1}")
+        else:
+            experiment = new_experiment(memory)
+            notes.append(f"tip {request.tip}: experiment {experiment['number']} "
+                         f"(memory of {len(memory.episodes)} episode(s))")
+        store.save(memory)
+        return OpenedTip(store, memory, notes)
+    except BaseException:
+        store.unlock()
+        raise
+
+
+def station_for(request: LiftRequest):
+    """What the factory should open: the station file's instruments, or the simulated microscope."""
+    if request.station is not None:
+        from drivers.station import load_station  # real instruments: see drivers/station.py
+
+        return load_station(request.station)
+    trajectory = None if request.trajectory is None else load_trajectory(request.trajectory)
+    return SimulatedStation(trajectory=trajectory, tip_strength=request.tip_strength, seed=request.seed)
+
+
+class StepLog:
+    """--log FILE: every step as one JSON line (time, position, action, current, reward, state)."""
+
+    def __init__(self, path: Path, tip: str):
+        self.tip = tip
+        self.file = open(path, "a", buffering=1)
+
+    def __call__(self, event: Event) -> None:
+        if event.kind != "step":
+            return
+        d = event.data
+        line = {"time": time.time(), "tip": self.tip, "experiment": d["experiment"], "episode": d["episode"],
+                "step": d["step"], "position": list(d["position"]), "action": d["action"],
+                "current": d["current"], "reward": d["reward"], "state": d["outcome"]}
+        self.file.write(json.dumps(line) + "\n")
+
+    def close(self) -> None:
+        self.file.close()
+
+
+def run_lift(
+    request: LiftRequest,
+    opened: OpenedTip,
+    station: Any,
+    operator: Operator,
+    interrupts: Interrupts,
+    observers: list[Callable[[Event], None]],
+) -> LiftSummary:
+    """One experiment on the microscope; the tip's lock is released and the offsets are at zero after it."""
+    import torch
+
+    # One run gains nothing from intra-op threads, and thread hand-offs cost more than these tiny ops.
+    torch.set_num_threads(1)
+    step_log = StepLog(request.log_path, request.tip) if request.log_path else None
+    try:
+        calibration = Calibration.from_dict(opened.store.load_calibration() or {})
+        run_folder = opened.store.folder / "runs" / time.strftime("%Y%m%dT%H%M%SZ", time.gmtime())
+        audit = None if isinstance(station, SimulatedStation) else run_folder / "audit.log"
+        with open_microscope(station, audit_path=audit, dry_run=request.dry_run) as microscope:
+            engine = LiftEngine(
+                microscope, opened.store, opened.memory, calibration, operator, interrupts,
+                max_episodes=request.max_episodes, observers=observers + ([step_log] if step_log else []),
+            )
+            return engine.run()
+    finally:
+        if step_log:
+            step_log.close()
+        opened.store.unlock()

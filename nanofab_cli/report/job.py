@@ -1,0 +1,77 @@
+"""The `report` job: a source in, statistics out, and the figures written to a folder on request."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any, Sequence
+
+from nanofab_cli.report.groups import ReportError, ReportStatistics
+from nanofab_cli.report.sources import load, resolve
+
+FIGURE_NAMES = {
+    "episodes": "fig2d_episodes.png",
+    "rupture_probability": "rupture_probability.png",
+    "value_function": "value_function.png",
+    "crossing_density": "crossing_density_z2.png",
+    "early_ruptures": "early_ruptures.png",
+}
+
+
+def check_out_dir(out_dir: Path) -> None:
+    """Refuse, before any work, a figure folder that cannot be created or written."""
+    out_dir = Path(out_dir)
+    if out_dir.exists() and not out_dir.is_dir():
+        raise ReportError(f"{out_dir}: exists and is not a folder")
+    existing = out_dir
+    while not existing.exists():
+        existing = existing.parent
+    if not existing.is_dir() or not os.access(existing, os.W_OK | os.X_OK):
+        raise ReportError(f"{out_dir}: the folder {existing} cannot be written")
+
+
+def write_figures(stats: ReportStatistics, out_dir: Path) -> list[Path]:
+    """Draw every figure the statistics allow into out_dir; V needs a showcase with saved weights."""
+    # matplotlib (and torch, for V) only when figures are asked for.
+    from nanofab_cli.report import figures, maps
+
+    out_dir = Path(out_dir)
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ReportError(f"{out_dir}: cannot create the folder ({exc.strerror or exc.__class__.__name__})") from None
+    drawn = {
+        "episodes": lambda: figures.episodes_figure(stats.groups, stats.group_label),
+        "rupture_probability": lambda: figures.rupture_probability_figure(stats.groups),
+        "crossing_density": lambda: maps.crossing_density_figure(stats.groups),
+        "early_ruptures": lambda: maps.early_ruptures_figure(stats.groups),
+    }
+    if stats.showcase is not None:
+        from nanofab_cli.report.value import value_plane
+
+        drawn["value_function"] = lambda: maps.value_figure(value_plane(stats.showcase))
+    written = []
+    for key, name in FIGURE_NAMES.items():
+        if key not in drawn:
+            continue
+        try:
+            written.append(figures.save(drawn[key](), out_dir / name))
+        except OSError as exc:
+            raise ReportError(f"{out_dir / name}: cannot be written ({exc.strerror or exc.__class__.__name__})") from None
+    return written
+
+
+def run(
+    arguments: Sequence[str], tip: str | None = None, tips: bool = False, out_dir: Path | None = None
+) -> tuple[ReportStatistics, list[Path]]:
+    """Statistics of a results file (or of tips), and the paths of the figures if out_dir is given."""
+    results, tip_names = resolve(arguments, tip, tips)
+    if out_dir is not None:
+        check_out_dir(out_dir)
+    stats = load(results, tip_names)
+    return stats, ([] if out_dir is None else write_figures(stats, out_dir))
+
+
+def table_rows(stats: ReportStatistics) -> list[tuple[str, dict[str, Any]]]:
+    """(group name, n statistics) per group, for the terminal table."""
+    return [(g.name, g.summary) for g in stats.groups]

@@ -1,0 +1,82 @@
+"""The state value V on the vertical plane of a trajectory, from saved network weights (paper Fig. 2C).
+
+The only part of the report that needs torch; it is imported when V is evaluated, so that tables
+and JSON do not load it.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+from nanofab_cli.report.groups import ReportError, Showcase
+
+GRID_STEP_ANGSTROM = 0.1
+
+
+class ValuePlane(NamedTuple):
+    """V after each snapshot episode on a (z, D) grid, and each episode's trajectory projected on the plane."""
+
+    group: str
+    experiment: str
+    direction_xy: tuple[float, float]
+    d_angstrom: np.ndarray  # (nd,) lateral coordinate along direction_xy
+    z_angstrom: np.ndarray  # (nz,)
+    episodes: list[int]
+    values: np.ndarray  # (snapshots, nz, nd)
+    trajectories: list[np.ndarray | None]  # (points, 2): D, z
+    ruptures: list[tuple[float, float] | None]  # D, z
+
+
+def project(points: np.ndarray, direction_xy: tuple[float, float]) -> np.ndarray:
+    """(N, 2) of D = (x, y)·direction and z for (N, 3) positions: the projection onto the vertical plane."""
+    p = np.asarray(points, dtype=float).reshape(-1, 3)
+    return np.stack([p[:, :2] @ np.asarray(direction_xy, dtype=float), p[:, 2]], axis=1)
+
+
+def _extent(projected: list[np.ndarray]) -> tuple[tuple[float, float], tuple[float, float]]:
+    # At least the built-in task's region (the tip starts at D = 0 and succeeds at z = 14 Å), widened to every trajectory.
+    d_low, d_high, z_high = -4.0, 16.0, 15.0
+    for p in projected:
+        if len(p):
+            d_low, d_high = min(d_low, p[:, 0].min() - 1.0), max(d_high, p[:, 0].max() + 1.0)
+            z_high = max(z_high, p[:, 1].max() + 1.0)
+    return (d_low, d_high), (0.0, z_high)
+
+
+def state_values(params: np.ndarray, positions_angstrom: np.ndarray) -> np.ndarray:
+    """V(s) = sum_a softmax(Q / T_act) Q for (snapshots, N_PARAMS) weights at (N, 3) positions: (snapshots, N)."""
+    import torch
+
+    from nanofab_cli.agent import AgentConfig, network
+    from nanofab_cli.agent.targets import boltzmann
+
+    params = np.asarray(params, dtype=np.float32)
+    if params.ndim != 2 or params.shape[1] != network.N_PARAMS:
+        raise ReportError(f"network weights of {params.shape[-1]} values, expected {network.N_PARAMS}")
+    # The showcase keeps no configuration; every variant acts with the default T_act and input scale.
+    config = AgentConfig()
+    flat = torch.from_numpy(params)
+    x = torch.from_numpy(np.asarray(positions_angstrom, dtype=np.float32)) * config.input_scale_per_angstrom
+    with torch.no_grad():
+        q, _ = network.forward(network.views(flat), x.unsqueeze(0).expand(len(flat), -1, -1).contiguous())
+        v = (boltzmann(q, config.T_act) * q).sum(dim=-1)
+    return v.numpy().astype(float)
+
+
+def value_plane(showcase: Showcase, step: float = GRID_STEP_ANGSTROM) -> ValuePlane:
+    """V of every snapshot of the showcase on the vertical plane along its direction."""
+    if not showcase.snapshots:
+        raise ReportError(f"{showcase.group}: no value-function snapshots to draw")
+    u = showcase.direction_xy
+    projected = [None if s.trajectory is None else project(s.trajectory, u) for s in showcase.snapshots]
+    (d0, d1), (z0, z1) = _extent([p for p in projected if p is not None])
+    d = np.arange(round(d0 / step), round(d1 / step) + 1) * step
+    z = np.arange(round(z0 / step), round(z1 / step) + 1) * step
+    dd, zz = np.meshgrid(d, z)
+    positions = np.stack([dd.ravel() * u[0], dd.ravel() * u[1], zz.ravel()], axis=1)
+    values = state_values(np.array([s.params for s in showcase.snapshots]), positions).reshape(-1, len(z), len(d))
+    ruptures = [None if s.rupture is None else tuple(project(np.array(s.rupture), u)[0]) for s in showcase.snapshots]
+    return ValuePlane(showcase.group, showcase.experiment, u, d, z, [s.episode for s in showcase.snapshots],
+                      values, projected, ruptures)

@@ -1,0 +1,42 @@
+"""The pretrained agent (the paper's P-agent): an agent that has solved the simulated task once."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from nanofab_cli.agent import Agent
+from nanofab_cli.store import TipMemory, now_iso, save_pretrained
+
+
+class FirstSuccess:
+    """Keeps the agent of the first run to succeed (the earliest episode; the lowest run among equals)."""
+
+    def __init__(self) -> None:
+        self.run: int | None = None
+        self.agent: Agent | None = None
+
+    def __call__(self, run: int, agent: Agent) -> None:
+        if self.agent is None:
+            self.run, self.agent = run, agent
+
+
+def save_agent(folder: Path, keeper: FirstSuccess, settings: dict[str, Any]) -> bool:
+    """Train the kept agent once more on its success (as `lift` does) and write it as a profile; False if none."""
+    if keeper.agent is None:
+        return False
+    keeper.agent.train()
+    provenance = {
+        "number": 0,
+        "state": "success",
+        "n": int(keeper.agent.episodes[0]),
+        "started": None,
+        "ended": now_iso(),
+        "source": f"nanofab simulate, run {keeper.run}",
+        "settings": settings,
+        "confirmation": None,
+    }
+    memory = TipMemory(tip="pretrained", agent_state=keeper.agent.state_dict(), experiments=[provenance],
+                       origin="pretrained")
+    save_pretrained(Path(folder), memory)
+    return True

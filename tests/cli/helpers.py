@@ -1,0 +1,22 @@
+import os
+import subprocess
+import sys
+
+
+def nanofab(*args, cwd=None, env=None, timeout=300):
+    """Run the real console entry point in a subprocess; returns the CompletedProcess."""
+    full_env = {**os.environ, **(env or {})}
+    full_env.pop("NANOFAB_PROFILES", None) if env is None or "NANOFAB_PROFILES" not in env else None
+    return subprocess.run([sys.executable, "-m", "nanofab_cli", *args], capture_output=True, text=True,
+                          cwd=cwd, env=full_env, timeout=timeout, stdin=subprocess.DEVNULL)
+
+
+def one_error_line(result, *fragments):
+    """The command failed with exit code 2 and one 'nanofab: error:' line naming the problem, no traceback."""
+    assert result.returncode == 2, (result.returncode, result.stdout, result.stderr)
+    lines = [line for line in result.stderr.splitlines() if line.strip()]
+    assert len(lines) == 1, result.stderr
+    assert lines[0].startswith("nanofab: error:"), lines[0]
+    assert "Traceback" not in result.stderr + result.stdout
+    for fragment in fragments:
+        assert fragment in lines[0], (fragment, lines[0])

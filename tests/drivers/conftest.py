@@ -1,0 +1,13 @@
+"""Fixtures for the driver tests."""
+
+import pytest
+
+from drivers.virtual_lab import VirtualLab
+from labtools import fast_station
+
+
+@pytest.fixture
+def lab():
+    """A running virtual lab on free ports of 127.0.0.1, closed after the test."""
+    with VirtualLab(fast_station()).start() as running:
+        yield running

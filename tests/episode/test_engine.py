@@ -1,0 +1,123 @@
+"""The lift engine on the simulated microscope, with scripted operators."""
+
+import copy
+
+import pytest
+import torch
+
+from drivers.factory import SimulatedStation, open_microscope
+from nanofab_cli.episode.detection import Calibration
+from nanofab_cli.episode.engine import Interrupts, LiftEngine, new_experiment
+from nanofab_cli.episode.session import starting_memory
+from nanofab_cli.episode.states import State
+from nanofab_cli.store import TipStore
+
+EASY = 2.5  # a strong tip: wide hoses, so that a fresh agent succeeds in a few episodes
+
+
+class Scripted:
+    def __init__(self, *choices):
+        self.choices, self.asked = list(choices), []
+
+    def choose(self, reason, last_episode):
+        self.asked.append((reason, last_episode))
+        return self.choices.pop(0)
+
+
+def make_engine(tmp_path, operator, interrupts=None, tip_strength=EASY, seed=0, max_episodes=60, observers=()):
+    store = TipStore.for_tip(tmp_path, "T")
+    memory = starting_memory("T", "fresh", seed)
+    new_experiment(memory)
+    store.save(memory)
+    microscope = open_microscope(SimulatedStation(tip_strength=tip_strength, seed=seed))
+    engine = LiftEngine(microscope, store, memory, Calibration(), operator, interrupts or Interrupts(),
+                        max_episodes=max_episodes, observers=list(observers))
+    return engine, store, microscope
+
+
+def test_a_seeded_lift_reaches_success_and_ends_at_the_origin(tmp_path):
+    states = []
+    engine, store, microscope = make_engine(tmp_path, Scripted(), observers=[lambda e: states.append(e.state)])
+    summary = engine.run()
+    assert summary.outcome == "success"
+    assert states[-1] is State.DONE
+    assert microscope.positioner.position() == (0.0, 0.0, 0.0)
+    saved = store.load()
+    assert saved.experiments[-1]["state"] == "success"
+    assert saved.experiments[-1]["n"] == summary.episodes == len(saved.episodes)
+    assert [e["episode"] for e in saved.episodes] == list(range(1, summary.episodes + 1))
+    assert saved.episodes[-1]["final_position"][2] >= 14.0
+    assert all(e["outcome"] == "rupture" for e in saved.episodes[:-1])
+
+
+def test_the_same_seed_gives_the_same_lift(tmp_path):
+    a, _, _ = make_engine(tmp_path / "a", Scripted(), seed=3)
+    b, _, _ = make_engine(tmp_path / "b", Scripted(), seed=3)
+    ra, rb = a.run(), b.run()
+    assert [e["final_position"] for e in ra.episode_records] == [e["final_position"] for e in rb.episode_records]
+
+
+def test_discard_returns_the_agent_exactly_to_its_state_before_the_episode(tmp_path):
+    interrupts = Interrupts()
+    snapshots = {}
+    engine = None
+
+    def observer(event):
+        # after episode 1 is trained and saved, remember the agent; interrupt after episode 2
+        if event.kind == "state" and event.state is State.APPROACH and engine is not None:
+            done = engine.episodes_done()
+            snapshots.setdefault(done, copy.deepcopy(engine.agent.state_dict()))
+        if event.kind == "episode" and event.data["record"]["episode"] == 2:
+            interrupts.request()
+        if event.kind == "message" and "discarded" in event.data["text"]:
+            snapshots["after discard"] = copy.deepcopy(engine.agent.state_dict())
+
+    operator = Scripted("discard", "quit")
+    engine, store, microscope = make_engine(tmp_path, operator, interrupts, tip_strength=1.0, observers=[observer])
+    summary = engine.run()
+    assert summary.outcome == "stopped"
+    assert operator.asked[0][1]["episode"] == 2  # the operator was offered episode 2
+    after = snapshots["after discard"]
+    before = snapshots[1]
+    for key in ("params", "target_params", "episodes", "train_steps", "generator"):
+        assert torch.equal(after[key], before[key]), key
+    n = int(before["experience"]["size"].max())
+    assert int(after["experience"]["size"].max()) == n
+    assert torch.equal(after["experience"]["data"][:, :n], before["experience"]["data"][:, :n])
+    # episode 2 was run again after the discard, then interrupted again and the operator quit
+    saved = store.load()
+    assert [e["episode"] for e in saved.episodes] == [1, 2]
+    assert microscope.positioner.position() == (0.0, 0.0, 0.0)
+
+
+def test_an_interrupt_mid_episode_abandons_it_and_keeps_the_saved_memory(tmp_path):
+    interrupts = Interrupts()
+
+    def observer(event):
+        if event.kind == "step" and event.data["episode"] == 2 and event.data["step"] == 3:
+            interrupts.request()
+
+    engine, store, microscope = make_engine(tmp_path, Scripted("quit"), interrupts, tip_strength=1.0,
+                                            observers=[observer])
+    summary = engine.run()
+    assert summary.outcome == "stopped"
+    saved = store.load()
+    assert len(saved.episodes) == 1
+    assert int(engine.agent.experience.size[0]) == saved.episodes[0]["steps"]
+    assert microscope.positioner.position() == (0.0, 0.0, 0.0)
+
+
+def test_a_bond_that_does_not_reform_pauses_for_the_operator(tmp_path):
+    engine, store, microscope = make_engine(tmp_path, Scripted("quit"))
+    engine.sleep = lambda s: None
+    engine.calibration = Calibration(baseline_current_amps=1.0)  # never reached: the bond never "re-forms"
+    summary = engine.run()
+    assert summary.outcome == "stopped"
+    assert "did not re-form" in engine.operator.asked[0][0]
+
+
+def test_the_episode_limit_ends_the_experiment_as_an_agent_failure(tmp_path):
+    engine, store, _ = make_engine(tmp_path, Scripted(), tip_strength=1.0, max_episodes=2)
+    summary = engine.run()
+    assert summary.outcome == "limit" and summary.episodes == 2
+    assert store.load().experiments[-1]["state"] == "limit"
