@@ -1,0 +1,40 @@
+"""Latency of one agent (a microscope's batch of one): choosing an action, and training between episodes.
+
+    .venv/bin/python bench/agent_latency.py
+
+Targets (issue 3): an action in under 1 ms; training between two episodes (2,000 steps) under 2 s.
+"""
+
+from __future__ import annotations
+
+import statistics
+import time
+
+import torch
+
+from bench.simulate_80 import filled_agent
+
+
+def main() -> None:
+    torch.set_num_threads(1)  # as `lift` runs
+    agent = filled_agent(1, episodes=20)
+    position = torch.zeros(1, 3, dtype=torch.long)
+    for _ in range(100):
+        agent.act(position)
+    times = []
+    for _ in range(2000):
+        started = time.perf_counter()
+        agent.act(position)
+        times.append(time.perf_counter() - started)
+    times.sort()
+    print(f"choose an action: median {statistics.median(times) * 1e3:.3f} ms, p99 {times[int(0.99 * len(times))] * 1e3:.3f} ms")
+    trains = []
+    for _ in range(5):
+        started = time.perf_counter()
+        steps = agent.train()
+        trains.append(time.perf_counter() - started)
+    print(f"train between episodes ({steps} steps): median {statistics.median(trains):.2f} s, max {max(trains):.2f} s")
+
+
+if __name__ == "__main__":
+    main()
