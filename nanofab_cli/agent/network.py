@@ -131,9 +131,18 @@ class Adam:
     def step(self, flat: torch.Tensor, grad: torch.Tensor, state: dict[str, torch.Tensor]) -> None:
         """Update `flat` and `state` in place."""
         state["step"] += 1
-        step = state["step"].unsqueeze(1)
         state["exp_avg"].mul_(self.beta1).add_(grad, alpha=1 - self.beta1)
         state["exp_avg_sq"].mul_(self.beta2).addcmul_(grad, grad, value=1 - self.beta2)
+        steps = state["step"]
+        if bool((steps == steps[0]).all()):
+            # Runs trained together share their step count: the bias corrections are plain numbers.
+            t = float(steps[0])
+            bias_correction1 = 1 - self.beta1**t
+            bias_correction2_sqrt = (1 - self.beta2**t) ** 0.5
+            denom = state["exp_avg_sq"].sqrt().div_(bias_correction2_sqrt).add_(self.eps)
+            flat.addcdiv_(state["exp_avg"], denom, value=-self.learning_rate / bias_correction1)
+            return
+        step = steps.unsqueeze(1)
         bias_correction1 = 1 - self.beta1**step
         bias_correction2_sqrt = (1 - self.beta2**step).sqrt_()
         denom = (state["exp_avg_sq"].sqrt() / bias_correction2_sqrt).add_(self.eps)

@@ -7,6 +7,9 @@ import torch
 
 def boltzmann(q: torch.Tensor, temperature: float) -> torch.Tensor:
     """pi(s, a; T) = exp(Q/T) / sum exp(Q/T) over the last axis. T < 0 weights the *lowest* Q most."""
+    if q.dim() == 3:
+        # torch's softmax over a last axis of 5 is slow for many rows; over the middle axis it vectorises.
+        return torch.softmax((q / temperature).transpose(1, 2), dim=1).transpose(1, 2)
     return torch.softmax(q / temperature, dim=-1)
 
 
