@@ -17,9 +17,10 @@ def nanofab() -> None:
 
 
 def _register() -> None:
-    from nanofab_cli.cli import calibrate, lift, report, simulate
+    from nanofab_cli.cli import calibrate, deposit_check, lift, report, simulate
 
     nanofab.add_command(calibrate.calibrate)
+    nanofab.add_command(deposit_check.deposit_check)
     nanofab.add_command(lift.lift)
     nanofab.add_command(simulate.simulate)
     nanofab.add_command(report.report)

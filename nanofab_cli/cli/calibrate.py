@@ -24,6 +24,7 @@ def calibrate(tip, station, profiles_root, readings, seed, dry_run) -> None:
     from drivers.errors import DriverError
     from drivers.factory import SimulatedStation, open_microscope
     from nanofab_cli.calibration import CalibrationError, measure
+    from nanofab_cli.episode.session import run_log
     from nanofab_cli.store import ProfileError, TipStore
 
     try:
@@ -33,7 +34,8 @@ def calibrate(tip, station, profiles_root, readings, seed, dry_run) -> None:
             console.print(f"calibrate: on the simulated microscope (no --station given; seed {seed})")
         with store:
             audit = store.folder / "audit.log"
-            with open_microscope(target, **({} if station is None else {"audit_path": audit, "dry_run": dry_run})) as m:
+            with run_log(None if station is None else store.folder / "calibrate.log"), \
+                    open_microscope(target, **({} if station is None else {"audit_path": audit, "dry_run": dry_run})) as m:
                 report = measure(m, readings)
             if dry_run:
                 console.print("dry run: nothing was sent and nothing is stored")
@@ -42,7 +44,7 @@ def calibrate(tip, station, profiles_root, readings, seed, dry_run) -> None:
     except (ValueError, ProfileError, DriverError, CalibrationError) as exc:
         fail(str(exc))
     console.print(calibration_table(tip, report))
-    console.print(f"stored in {path}")
+    console.print(f"stored in {path}", soft_wrap=True)  # a path broken over lines cannot be copied
 
 
 def _load_station(path):

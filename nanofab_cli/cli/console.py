@@ -183,3 +183,16 @@ def calibration_table(tip: str, report) -> Table:
     table.add_row("instruments", report.description)
     table.add_row("measured", c.measured_at or "-")
     return table
+
+
+def experiments_table(tip: str, memory) -> Table:
+    from nanofab_cli.deposit import experiment_state
+
+    table = Table(title=f"experiments of tip {tip}")
+    for column in ("experiment", "state", "n", "started", "ended", "note"):
+        table.add_column(column)
+    for e in memory.experiments:
+        note = (e.get("confirmation") or {}).get("note") or ""
+        table.add_row(str(e["number"]), experiment_state(e), "-" if e.get("n") is None else str(e["n"]),
+                      str(e.get("started") or "-"), str(e.get("ended") or "-"), note)
+    return table

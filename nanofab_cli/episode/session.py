@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import contextlib
+import copy
 import json
 import logging
 import time
@@ -59,6 +61,28 @@ def starting_memory(tip: str, origin: str, seed: int) -> TipMemory:
     return TipMemory(tip=tip, agent_state=Agent(AgentConfig(), runs=1, seed=seed).state_dict(), origin="fresh")
 
 
+class DryRunStore(TipStore):
+    """--dry-run: the tip's profile is read, never written; what the run would save is kept in memory only.
+
+    Without it a dry run, whose readings are made up, would train the tip's agent on them and record
+    their episodes in its memory.
+    """
+
+    def __init__(self, folder: Path, tip: str):
+        super().__init__(folder, tip)
+        self._saved: list[TipMemory] = []
+
+    def save(self, memory: TipMemory) -> Path:
+        self._saved.append(copy.deepcopy(memory))
+        return self.folder
+
+    def step_back(self) -> TipMemory:
+        if len(self._saved) < 2:
+            raise ProfileError(f"{self.folder}: no earlier state of this dry run to return to")
+        self._saved.pop()
+        return copy.deepcopy(self._saved[-1])
+
+
 @dataclass
 class OpenedTip:
     store: TipStore
@@ -69,10 +93,12 @@ class OpenedTip:
 
 def open_tip(request: LiftRequest) -> OpenedTip:
     """Lock the tip, load (or create) its memory and open or resume its experiment; saves before returning."""
-    store = TipStore.for_tip(request.profiles_root, request.tip)
+    store = (DryRunStore if request.dry_run else TipStore).for_tip(request.profiles_root, request.tip)
     store.lock()
     try:
         notes: list[str] = []
+        if request.dry_run:
+            notes.append(f"dry run: nothing is sent, and the memory of tip {request.tip} is left as it is")
         existing = store.load() if store.exists() else None
         if existing is not None and request.agent is not None and not request.replace_memory:
             episodes = len(existing.episodes)
@@ -138,6 +164,28 @@ class StepLog:
         self.file.close()
 
 
+@contextlib.contextmanager
+def run_log(path: Path | None):
+    """The drivers' warnings go to the run's folder, beside its audit log, not onto the operator's stderr.
+
+    Without a handler Python prints them on stderr (logging.lastResort), one line each, before the one
+    error line the command ends with; that line already says what was lost and which channel is left where.
+    """
+    if path is None:
+        yield
+        return
+    path.parent.mkdir(parents=True, exist_ok=True)
+    handler = logging.FileHandler(path, delay=True)  # no file unless there is something to say
+    handler.setFormatter(logging.Formatter("%(asctime)s %(levelname)s %(name)s: %(message)s"))
+    root = logging.getLogger()
+    root.addHandler(handler)
+    try:
+        yield
+    finally:
+        root.removeHandler(handler)
+        handler.close()
+
+
 def run_lift(
     request: LiftRequest,
     opened: OpenedTip,
@@ -156,7 +204,8 @@ def run_lift(
         calibration = Calibration.from_dict(opened.store.load_calibration() or {})
         run_folder = opened.store.folder / "runs" / time.strftime("%Y%m%dT%H%M%SZ", time.gmtime())
         audit = None if isinstance(station, SimulatedStation) else run_folder / "audit.log"
-        with open_microscope(station, audit_path=audit, dry_run=request.dry_run) as microscope:
+        with run_log(None if audit is None else run_folder / "lift.log"), \
+                open_microscope(station, audit_path=audit, dry_run=request.dry_run) as microscope:
             engine = LiftEngine(
                 microscope, opened.store, opened.memory, calibration, operator, interrupts,
                 max_episodes=request.max_episodes, observers=observers + ([step_log] if step_log else []),
