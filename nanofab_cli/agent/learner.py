@@ -47,6 +47,7 @@ class Agent:
         q = self.q_values(positions_angstrom)
         return (boltzmann(q, self.config.T_act) * q).sum(dim=-1)
 
+    @torch.inference_mode()
     def act(self, position_index: torch.Tensor) -> torch.Tensor:
         """One action per run (runs,), drawn from the Boltzmann policy at T_act, for lattice positions (runs, 3)."""
         q = self.q_values(lattice.to_angstrom(position_index).unsqueeze(1)).squeeze(1)
@@ -64,19 +65,23 @@ class Agent:
 
     # -- training -----------------------------------------------------------------------------------
 
-    def training_step(self, batch: Batch, live: dict | None = None, target: dict | None = None) -> torch.Tensor:
+    def training_step(
+        self, batch: Batch, live: dict | None = None, target: dict | None = None, shared_step: int | None = None
+    ) -> torch.Tensor:
         """One Expected-SARSA gradient step on `batch` (runs, B, ...) for every run; returns the TD errors.
 
-        `live` and `target` are the layer views of the two networks, when the caller already has them.
+        `live` and `target` are the layer views of the two networks, when the caller already has them;
+        `shared_step` is the training-step count of every run, when they all share it (as in `train`).
         """
         cfg = self.config
         live = network.views(self.params) if live is None else live
         target = network.views(self.target_params) if target is None else target
         b = batch.s.shape[1]
         scale = cfg.input_scale_per_angstrom
-        q_live, acts = network.forward(live, torch.cat([batch.s, batch.s2], dim=1) * scale)
+        s, s2 = (batch.s, batch.s2) if scale == 1.0 else (batch.s * scale, batch.s2 * scale)
+        q_live, acts = network.forward(live, torch.cat([s, s2], dim=1))
         q_now, q_live_next = q_live[:, :b], q_live[:, b:]
-        q_target_next, _ = network.forward(target, batch.s2 * scale)
+        q_target_next, _ = network.forward(target, s2)
         y = expected_sarsa_target(batch.r, batch.terminal, q_live_next, q_target_next, cfg.gamma, cfg.T_train)
         action = batch.a.unsqueeze(-1)
         td_error = q_now.gather(2, action).squeeze(-1) - y
@@ -84,13 +89,18 @@ class Agent:
         grad_q = torch.zeros_like(q_now).scatter_(2, action, (2.0 / b) * td_error.unsqueeze(-1))
         acts_now = network.Activations(acts.x[:, :b], acts.h1[:, :b], acts.h2[:, :b])
         grad = network.backward(live, acts_now, grad_q)
-        self.optimizer.step(self.params, grad, self.adam_state)
+        self.optimizer.step(self.params, grad, self.adam_state, None if shared_step is None else shared_step + 1)
         self.train_steps += 1
+        if shared_step is not None:
+            if (shared_step + 1) % cfg.target_update_period == 0:
+                self.target_params.copy_(self.params)
+            return td_error
         copy = self.train_steps % cfg.target_update_period == 0
         if bool(copy.any()):
             self.target_params[copy] = self.params[copy]
         return td_error
 
+    @torch.inference_mode()
     def train(self) -> int:
         """Train every run after its latest episode (paper: after episode k, min(200 k, 2000) steps)."""
         cfg = self.config
@@ -100,6 +110,7 @@ class Agent:
         n_model, n_replay = cfg.model_per_batch, cfg.replay_per_batch
         known = self.experience.known_positions() if n_model else None
         live, target = network.views(self.params), network.views(self.target_params)
+        shared = self._shared_step_count()
         done = 0
         while done < steps:
             chunk = min(cfg.target_update_period, steps - done)
@@ -107,12 +118,19 @@ class Agent:
             for i in range(chunk):
                 index, real = self.experience.sample(n_replay, self.generator)
                 packed = torch.cat([real, model[i]], dim=1) if model is not None else real
-                td_error = self.training_step(unpack(packed), live, target)
+                td_error = self.training_step(unpack(packed), live, target, shared)
+                if shared is not None:
+                    shared += 1
                 self.experience.update_priorities(
                     index, td_error[:, :n_replay], cfg.priority_exponent, cfg.priority_epsilon
                 )
             done += chunk
         return steps
+
+    def _shared_step_count(self) -> int | None:
+        """The training-step count of every run (Adam's too) if they all share one, else None."""
+        counts = torch.cat([self.train_steps.double(), self.adam_state["step"].double()])
+        return int(counts[0]) if bool((counts == counts[0]).all()) else None
 
     # -- batch membership and persistence -----------------------------------------------------------
 

@@ -128,15 +128,17 @@ class Adam:
             "step": torch.zeros(runs),
         }
 
-    def step(self, flat: torch.Tensor, grad: torch.Tensor, state: dict[str, torch.Tensor]) -> None:
-        """Update `flat` and `state` in place."""
+    def step(
+        self, flat: torch.Tensor, grad: torch.Tensor, state: dict[str, torch.Tensor], shared_step: int | None = None
+    ) -> None:
+        """Update `flat` and `state` in place. `shared_step`: every run's new step count, when they share it."""
         state["step"] += 1
         state["exp_avg"].mul_(self.beta1).add_(grad, alpha=1 - self.beta1)
         state["exp_avg_sq"].mul_(self.beta2).addcmul_(grad, grad, value=1 - self.beta2)
         steps = state["step"]
-        if bool((steps == steps[0]).all()):
+        if shared_step is not None:
             # Runs trained together share their step count: the bias corrections are plain numbers.
-            t = float(steps[0])
+            t = float(shared_step)
             bias_correction1 = 1 - self.beta1**t
             bias_correction2_sqrt = (1 - self.beta2**t) ** 0.5
             denom = state["exp_avg_sq"].sqrt().div_(bias_correction2_sqrt).add_(self.eps)

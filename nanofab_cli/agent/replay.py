@@ -133,7 +133,9 @@ class Experience:
         return index, rows.mul_(PACKED_TO_ANGSTROM)
 
     def update_priorities(self, index: torch.Tensor, td_error: torch.Tensor, exponent: float, epsilon: float) -> None:
-        priority = (td_error.abs() + epsilon).pow_(exponent)
+        priority = td_error.abs().add_(epsilon)
+        if exponent != 1.0:
+            priority.pow_(exponent)
         self.priority.scatter_(1, index, priority)
         torch.maximum(self.max_priority, priority.max(dim=1).values, out=self.max_priority)
 

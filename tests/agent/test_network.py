@@ -107,3 +107,16 @@ def test_target_network_copies_the_live_one_every_period():
     assert not torch.equal(agent.params, agent.target_params)
     agent.training_step(random_batch(1, 30, g))
     assert torch.equal(agent.params, agent.target_params)
+
+
+def test_the_shared_step_fast_path_updates_exactly_like_the_general_one():
+    config = AgentConfig(target_update_period=2)
+    general, shared = Agent(config, 3, seed=4), Agent(config, 3, seed=4)
+    g = torch.Generator().manual_seed(9)
+    for step in range(5):
+        batch = random_batch(3, 30, g)
+        general.training_step(batch)
+        shared.training_step(batch, shared_step=step)
+    assert torch.allclose(general.params, shared.params, atol=1e-7)
+    assert torch.equal(general.target_params == general.params, shared.target_params == shared.params)
+    assert torch.equal(general.train_steps, shared.train_steps)
