@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import time
 from dataclasses import dataclass, field
 from typing import Callable
@@ -12,6 +13,9 @@ import torch
 from drivers.simulated.corridor import Corridor
 from nanofab_cli.agent import Agent, AgentConfig, lattice, variant_config
 from nanofab_cli.simulation.environment import LiftingTask
+
+# Above this many runs, intra-op threads pay off; below it their hand-offs cost more than the tiny ops.
+THREADED_ABOVE_RUNS = 16
 
 # Value-function snapshots of the showcase run (for the report's Fig. 2C) after these episodes.
 SNAPSHOT_EPISODES = (1, 2, 5, 10, 20, 40)
@@ -68,9 +72,11 @@ def simulate_variant(
     base_config: AgentConfig | None = None,
     on_progress: Callable[[Progress], None] | None = None,
     on_success: Callable[[int, Agent], None] | None = None,
+    threads: int | None = None,
 ) -> VariantResult:
     """Advance `runs` agents of one variant together until each succeeds or reaches max_episodes."""
     started = time.perf_counter()
+    max_threads = min(2, os.cpu_count() or 1) if threads is None else threads
     config = variant_config(variant, base_config)
     agent = Agent(config, runs, seed=seed)
     task = LiftingTask(corridor)
@@ -127,6 +133,7 @@ def simulate_variant(
             run_ids = run_ids[keep]
         if len(run_ids) == 0:
             break
+        torch.set_num_threads(max_threads if len(run_ids) > THREADED_ABOVE_RUNS else 1)
         agent.train()
         if showcase.run in run_ids.tolist() and episode in SNAPSHOT_EPISODES:
             row = run_ids.tolist().index(showcase.run)

@@ -1,0 +1,76 @@
+"""`nanofab simulate` through the console entry point."""
+
+import json
+
+import pytest
+
+from nanofab_cli.simulation.results import read_results
+from tests.cli.helpers import nanofab, one_error_line
+
+QUICK = ["--tip-strength", "2.5", "--max-episodes", "30"]
+
+
+def without_times(document):
+    document = json.loads(json.dumps(document))
+    document.pop("wall_time_s")
+    for variant in document["variants"]:
+        variant.pop("wall_time_s")
+    return document
+
+
+def test_a_short_seeded_run_of_a_few_agents_succeeds_and_writes_the_results(tmp_path):
+    out = tmp_path / "r.json"
+    result = nanofab("simulate", "--runs", "3", "--seed", "1", *QUICK, "--out", str(out))
+    assert result.returncode == 0, result.stderr
+    assert "Fig. 2D" in result.stdout
+    document = read_results(out)
+    (variant,) = document["variants"]
+    assert variant["variant"] == "both"
+    runs = variant["runs"]
+    solved = [r for r in runs if r["n"] is not None]
+    assert len(runs) == 3 and len(solved) >= 2
+    for r in solved:
+        assert len(r["episode_lengths"]) == r["n"]
+        assert len(r["ruptures"]) == r["n"] - 1  # every episode before the success ruptured
+        assert r["success_trajectory"][-1][2] >= 14.0
+    for r in runs:
+        if r["n"] is None:
+            assert len(r["episode_lengths"]) == len(r["ruptures"]) == 30
+    assert document["settings"]["seed"] == 1 and document["versions"]["torch"]
+    assert variant["statistics"]["successes"] == len(solved)
+
+
+def test_the_same_seed_gives_the_same_results(tmp_path):
+    a, b = tmp_path / "a.json", tmp_path / "b.json"
+    for out in (a, b):
+        assert nanofab("simulate", "--runs", "2", "--seed", "7", *QUICK, "--out", str(out)).returncode == 0
+    assert without_times(read_results(a)) == without_times(read_results(b))
+
+
+@pytest.mark.parametrize(
+    "content, fragment",
+    [("", "at least two points"), ("0 0 0\n1 2 x\n", "not a number"), ("0 0 0\n1 2\n", "expected 3 columns")],
+)
+def test_a_malformed_trajectory_is_one_line(tmp_path, content, fragment):
+    path = tmp_path / "t.txt"
+    path.write_text(content)
+    one_error_line(nanofab("simulate", "--trajectory", str(path)), str(path), fragment)
+
+
+@pytest.mark.parametrize(
+    "args, fragment",
+    [
+        (["--trajectory", "/no/such/file.txt"], "no such trajectory file"),
+        (["--runs", "0"], "--runs"),
+        (["--agent", "greedy"], "--agent"),
+        (["--tip-strength", "-1"], "--tip-strength"),
+        (["--save-agent", "x", "--agent", "all"], "--save-agent"),
+    ],
+)
+def test_bad_input_is_one_line_and_exit_2(args, fragment):
+    one_error_line(nanofab("simulate", *args), fragment)
+
+
+def test_an_unwritable_results_path_is_refused_before_running(tmp_path):
+    (tmp_path / "file").write_text("x")
+    one_error_line(nanofab("simulate", "--out", str(tmp_path / "file" / "r.json")), "cannot be written")
