@@ -196,3 +196,15 @@ def experiments_table(tip: str, memory) -> Table:
         table.add_row(str(e["number"]), experiment_state(e), "-" if e.get("n") is None else str(e["n"]),
                       str(e.get("started") or "-"), str(e.get("ended") or "-"), note)
     return table
+
+
+def confirmation_table(states: dict[str, dict[str, int]]) -> Table:
+    """How many experiments of each tip are in each confirmation state (a row per state, a column per tip)."""
+    rows = ("confirmed", "unconfirmed", "rejected", "excluded", "agent failure", "running", "abandoned")
+    table = Table(title="experiments by confirmation state")
+    table.add_column("state", no_wrap=True)
+    for tip in states:
+        table.add_column(tip, justify="right")
+    for row in rows:
+        table.add_row(row, *(str(counts.get(row, 0)) for counts in states.values()))
+    return table

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import click
 
-from nanofab_cli.cli.console import console, fail, report_table
+from nanofab_cli.cli.console import confirmation_table, console, fail, report_table
 
 
 @click.command()
@@ -15,15 +15,17 @@ from nanofab_cli.cli.console import console, fail, report_table
 @click.option("--tip", help="Report the experiments of this tip (from its profile).")
 @click.option("--tips", is_flag=True, help="The arguments are tip names, reported side by side: --tips D E F.")
 @click.option("--out", type=click.Path(path_type=Path, file_okay=False), help="Write the figures (PNG) into this folder.")
+@click.option("--profiles", "profiles_root", type=click.Path(path_type=Path, file_okay=False),
+              envvar="NANOFAB_PROFILES", default="profiles", show_default=True, help="Profiles root of the tips.")
 @click.option("--format", "output_format", type=click.Choice(("table", "json")), default="table", show_default=True,
               help="Rich tables, or the statistics as JSON on stdout.")
-def report(arguments, tip, tips, out, output_format) -> None:
+def report(arguments, tip, tips, out, profiles_root, output_format) -> None:
     """Statistics and figures of a `nanofab simulate` results file, or of real tips."""
     from nanofab_cli.report import job
     from nanofab_cli.report.groups import ReportError
 
     try:
-        stats, figures = job.run(arguments, tip, tips, out)
+        stats, figures = job.run(arguments, tip, tips, out, profiles_root)
     except ReportError as exc:
         fail(str(exc))
     if output_format == "json":
@@ -31,5 +33,8 @@ def report(arguments, tip, tips, out, output_format) -> None:
         return
     console.print(report_table(job.table_rows(stats), title=f"Episodes to success, {stats.source}",
                                group_label=stats.group_label))
+    states = stats.settings.get("confirmation_states")
+    if states:
+        console.print(confirmation_table(states))
     for path in figures:
         console.print(f"figure written to {path}", markup=False, soft_wrap=True)

@@ -62,13 +62,14 @@ def write_figures(stats: ReportStatistics, out_dir: Path) -> list[Path]:
 
 
 def run(
-    arguments: Sequence[str], tip: str | None = None, tips: bool = False, out_dir: Path | None = None
+    arguments: Sequence[str], tip: str | None = None, tips: bool = False, out_dir: Path | None = None,
+    profiles_root: Path = Path("profiles"),
 ) -> tuple[ReportStatistics, list[Path]]:
     """Statistics of a results file (or of tips), and the paths of the figures if out_dir is given."""
     results, tip_names = resolve(arguments, tip, tips)
     if out_dir is not None:
         check_out_dir(out_dir)
-    stats = load(results, tip_names)
+    stats = load(results, tip_names, profiles_root)
     return stats, ([] if out_dir is None else write_figures(stats, out_dir))
 
 

@@ -2,9 +2,8 @@
 
 `from_results_file` reads a `simulate` results file (schema nanofab.simulate/1): one group per
 variant, in the paper's order. Real tips plug in beside it: `from_tips` is to turn each tip's
-episode log records (experiment, episode, outcome, steps, final_position, trajectory) into one
-`Group` of `Experiment`s and end, like `from_results_file`, in `report_statistics(...,
-group_label="tip")`; weights saved after chosen episodes become a `Showcase`.
+episode log records into one `Group` each (`nanofab_cli.report.tips`), ending, like
+`from_results_file`, in `report_statistics(..., group_label="tip")`.
 """
 
 from __future__ import annotations
@@ -27,14 +26,16 @@ PAPER_ORDER = ("both", "model-based", "rupture-avoidance", "baseline")
 """Fig. 2D's order of the agent variants; unknown variants follow in the file's order."""
 
 
-def load(results: Path | None = None, tips: Sequence[str] = ()) -> ReportStatistics:
+def load(results: Path | None = None, tips: Sequence[str] = (), profiles_root: Path = Path("profiles")) -> ReportStatistics:
     """The report's statistics from a results file or from the profiles of real tips (exactly one of them)."""
     if results is not None and tips:
         raise ReportError("give either a results file or tips, not both")
     if results is None and not tips:
         raise ReportError("nothing to report: give a results file of `nanofab simulate`, or --tip/--tips")
     if tips:
-        return from_tips(tips)
+        from nanofab_cli.report.tips import from_tips
+
+        return from_tips(tips, profiles_root)
     return from_results_file(results)
 
 
@@ -53,11 +54,6 @@ def resolve(arguments: Sequence[str], tip: str | None = None, tips: bool = False
     if len(arguments) > 1:
         raise ReportError(f"one results file at a time, got {len(arguments)}; for several tips use --tips")
     return (Path(arguments[0]) if arguments else None), ()
-
-
-def from_tips(tips: Sequence[str]) -> ReportStatistics:
-    """The experiments of real tips, one group per tip. Needs the tip profile store, not yet available."""
-    raise ReportError(f"reports of real tips ({', '.join(tips)}) need tip profiles, which this version cannot read yet")
 
 
 def from_results_file(path: Path) -> ReportStatistics:

@@ -172,9 +172,9 @@ def test_an_unwritable_out_is_refused_before_any_work(results_file, tmp_path, ca
         _one_error_line(*run_cli(capsys, "report", str(results_file), "--out", str(locked / "figs")), "locked")
 
 
-def test_tips_are_refused_with_one_clear_line_until_profiles_exist(results_file, capsys):
-    _one_error_line(*run_cli(capsys, "report", "--tip", "D"), "D", "tip profiles")
-    _one_error_line(*run_cli(capsys, "report", "--tips", "D", "E", "F"), "D, E, F", "tip profiles")
+def test_tips_without_profiles_are_refused_with_one_clear_line(results_file, capsys, tmp_path):
+    _one_error_line(*run_cli(capsys, "report", "--tip", "D", "--profiles", str(tmp_path)), "no such tip 'D'")
+    _one_error_line(*run_cli(capsys, "report", "--tips", "D", "E", "F", "--profiles", str(tmp_path)), "no such tip 'D'")
 
 
 def test_sources_must_be_one_results_file_or_tips(results_file, capsys):

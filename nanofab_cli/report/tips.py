@@ -1,0 +1,62 @@
+"""The report's adapter for real tips: each tip's profile becomes one group of experiments.
+
+Statistics count only finished experiments that are evidence about the agent: an experiment whose tip
+apex changed (deposit-check --tip-changed) is excluded, a rejected success (no vacancy) is not
+counted as a success, and an experiment still running or abandoned is left out.
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+
+from nanofab_cli.deposit import experiment_state
+from nanofab_cli.report.groups import Episode, Experiment, Group, ReportError, ReportStatistics, report_statistics
+from nanofab_cli.store import ProfileError, TipStore
+
+COUNTED_STATES = ("confirmed", "unconfirmed", "rejected", "agent failure")
+
+
+def _episode(record: dict[str, Any]) -> Episode:
+    trajectory = record.get("trajectory")
+    trajectory = None if trajectory is None else np.asarray(trajectory, dtype=float).reshape(-1, 3)
+    final = record.get("final_position")
+    max_z = float(trajectory[:, 2].max()) if trajectory is not None and len(trajectory) else float(final[2])
+    return Episode(int(record["episode"]), record["outcome"], max_z_angstrom=max_z,
+                   final_position=None if final is None else tuple(float(c) for c in final), trajectory=trajectory)
+
+
+def tip_group(tip: str, experiments: list[dict[str, Any]], episodes: list[dict[str, Any]]) -> tuple[Group, Counter]:
+    """One tip's counted experiments as a Group, and how many experiments are in each state."""
+    states = Counter(experiment_state(e) for e in experiments)
+    counted = []
+    for experiment in experiments:
+        state = experiment_state(experiment)
+        if state not in COUNTED_STATES:
+            continue
+        records = sorted((r for r in episodes if r["experiment"] == experiment["number"]), key=lambda r: r["episode"])
+        n = experiment.get("n") if state in ("confirmed", "unconfirmed") else None
+        counted.append(Experiment(f"{tip}/{experiment['number']}", n, tuple(_episode(r) for r in records)))
+    return Group(tip, tuple(counted)), states
+
+
+def from_tips(tips: Sequence[str], profiles_root: Path) -> ReportStatistics:
+    """One group per tip, read from the tips' profiles; the confirmation states go into the settings."""
+    groups, states = [], {}
+    for tip in tips:
+        try:
+            store = TipStore.for_tip(profiles_root, tip)
+            if not store.exists():
+                raise ReportError(f"no such tip {tip!r} under {profiles_root} (no profile)")
+            memory = store.load()
+        except (ProfileError, ValueError) as exc:
+            raise ReportError(str(exc)) from None
+        group, counts = tip_group(tip, memory.experiments, memory.episodes)
+        if not group.experiments:
+            raise ReportError(f"tip {tip} has no finished experiment to report")
+        groups.append(group)
+        states[tip] = dict(counts)
+    return report_statistics(groups, f"tips {', '.join(tips)}", None, {"confirmation_states": states}, group_label="tip")

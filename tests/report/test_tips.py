@@ -1,0 +1,59 @@
+"""Reports of real tips: the tip adapter and `nanofab report --tip/--tips`."""
+
+import json
+
+from nanofab_cli.report.tips import tip_group
+from tests.cli.helpers import nanofab, one_error_line
+
+
+def experiment(number, state, n=None, confirmation=None):
+    return {"number": number, "state": state, "n": n, "confirmation": confirmation}
+
+
+def episodes_of(number, outcomes):
+    out = []
+    for k, outcome in enumerate(outcomes, start=1):
+        z = 14.0 if outcome == "success" else 2.0 + k * 0.1
+        out.append({"experiment": number, "episode": k, "outcome": outcome, "steps": int(z * 10),
+                    "final_position": [-0.3 * k, 0.3, z],
+                    "trajectory": [[0.0, 0.0, 0.1 * i] for i in range(int(z * 10))] + [[-0.3 * k, 0.3, z]]})
+    return out
+
+
+def test_changed_tips_are_excluded_and_rejected_successes_are_not_successes():
+    experiments = [
+        experiment(1, "success", 3, {"vacancy": True, "tip_changed": False}),
+        experiment(2, "success", 2, {"vacancy": False, "tip_changed": False}),
+        experiment(3, "success", 4, {"vacancy": True, "tip_changed": True}),
+        experiment(4, "success", 1),
+        experiment(5, "limit"),
+        experiment(6, "running"),
+    ]
+    episodes = (episodes_of(1, ["rupture", "rupture", "success"]) + episodes_of(2, ["rupture", "success"])
+                + episodes_of(3, ["rupture"] * 3 + ["success"]) + episodes_of(4, ["success"])
+                + episodes_of(5, ["rupture"] * 2) + episodes_of(6, ["rupture"]))
+    group, states = tip_group("D", experiments, episodes)
+    assert [x.name for x in group.experiments] == ["D/1", "D/2", "D/4", "D/5"]
+    assert [x.n for x in group.experiments] == [3, None, 1, None]
+    assert states == {"confirmed": 1, "rejected": 1, "excluded": 1, "unconfirmed": 1, "agent failure": 1, "running": 1}
+    assert [e.outcome for e in group.experiments[0].episodes] == ["rupture", "rupture", "success"]
+
+
+def test_report_of_a_tip_after_a_lift_draws_its_figures(tmp_path):
+    assert nanofab("lift", "--tip", "D", "--agent", "fresh", "--profiles", str(tmp_path), "--seed", "0",
+                   "--tip-strength", "2.5").returncode == 0
+    assert nanofab("deposit-check", "--tip", "D", "--profiles", str(tmp_path), "--vacancy").returncode == 0
+    figs = tmp_path / "figs"
+    result = nanofab("report", "--tip", "D", "--profiles", str(tmp_path), "--out", str(figs))
+    assert result.returncode == 0, result.stderr
+    assert "confirmed" in result.stdout
+    assert (figs / "fig2d_episodes.png").stat().st_size > 10_000
+    assert (figs / "rupture_probability.png").exists()
+    data = json.loads(nanofab("report", "--tip", "D", "--profiles", str(tmp_path), "--format", "json").stdout)
+    assert data["group_label"] == "tip"
+    assert data["groups"][0]["successes"] == 1
+    assert data["settings"]["confirmation_states"]["D"] == {"confirmed": 1}
+
+
+def test_report_of_an_unknown_tip_is_one_line(tmp_path):
+    one_error_line(nanofab("report", "--tips", "X", "Y", "--profiles", str(tmp_path)), "no such tip 'X'")
