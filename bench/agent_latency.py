@@ -28,12 +28,14 @@ def main() -> None:
         times.append(time.perf_counter() - started)
     times.sort()
     print(f"choose an action: median {statistics.median(times) * 1e3:.3f} ms, p99 {times[int(0.99 * len(times))] * 1e3:.3f} ms")
-    trains = []
+    trains, cpu = [], []
     for _ in range(5):
-        started = time.perf_counter()
+        started, started_cpu = time.perf_counter(), time.process_time()
         steps = agent.train()
         trains.append(time.perf_counter() - started)
-    print(f"train between episodes ({steps} steps): median {statistics.median(trains):.2f} s, max {max(trains):.2f} s")
+        cpu.append(time.process_time() - started_cpu)
+    print(f"train between episodes ({steps} steps): median {statistics.median(trains):.2f} s wall, "
+          f"{statistics.median(cpu):.2f} s CPU (wall > CPU means other processes shared the cores)")
 
 
 if __name__ == "__main__":

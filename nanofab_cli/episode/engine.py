@@ -11,7 +11,6 @@ request raises KeyboardInterrupt in the caller's signal handler, which ends here
 
 from __future__ import annotations
 
-import copy
 import logging
 import time
 from dataclasses import dataclass, field
@@ -305,7 +304,3 @@ def new_experiment(memory: TipMemory) -> dict[str, Any]:
                   "confirmation": None}
     memory.experiments.append(experiment)
     return experiment
-
-
-def snapshot(memory: TipMemory) -> TipMemory:
-    return copy.deepcopy(memory)

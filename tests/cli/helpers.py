@@ -5,8 +5,8 @@ import sys
 
 def nanofab(*args, cwd=None, env=None, timeout=300):
     """Run the real console entry point in a subprocess; returns the CompletedProcess."""
-    full_env = {**os.environ, **(env or {})}
-    full_env.pop("NANOFAB_PROFILES", None) if env is None or "NANOFAB_PROFILES" not in env else None
+    full_env = {k: v for k, v in os.environ.items() if k != "NANOFAB_PROFILES"}  # no leak from the caller
+    full_env.update(env or {})
     return subprocess.run([sys.executable, "-m", "nanofab_cli", *args], capture_output=True, text=True,
                           cwd=cwd, env=full_env, timeout=timeout, stdin=subprocess.DEVNULL)
 

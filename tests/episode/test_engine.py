@@ -2,7 +2,6 @@
 
 import copy
 
-import pytest
 import torch
 
 from drivers.factory import SimulatedStation, open_microscope
