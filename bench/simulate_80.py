@@ -56,11 +56,12 @@ def main() -> None:
     args = parser.parse_args()
     print(f"torch {torch.__version__}, {torch.get_num_threads()} threads")
     if not args.skip_simulation:
-        started = time.perf_counter()
+        started, started_cpu = time.perf_counter(), time.process_time()
         result = simulate_variant("both", args.runs, Corridor.builtin(), seed=args.seed)
-        wall = time.perf_counter() - started
+        wall, cpu = time.perf_counter() - started, time.process_time() - started_cpu
         stats = episode_statistics([r.n for r in result.runs])
-        print(f"simulate --runs {args.runs} (both, seed {args.seed}): wall time {wall:.1f} s")
+        print(f"simulate --runs {args.runs} (both, seed {args.seed}): wall time {wall:.1f} s, CPU time {cpu:.1f} s "
+              f"(CPU > wall: both cores used; wall > CPU: the cores were shared with other work)")
         print(f"  successes {stats['successes']}/{stats['runs']}, P(agent failure) "
               f"{stats['agent_failure_probability']:.3f}, median n {stats['median']} "
               f"[{stats['q1']}-{stats['q3']}], min {stats['min']}, max {stats['max']}")

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import os
 import time
 from dataclasses import dataclass, field
 from typing import Callable
@@ -76,7 +75,17 @@ def simulate_variant(
 ) -> VariantResult:
     """Advance `runs` agents of one variant together until each succeeds or reaches max_episodes."""
     started = time.perf_counter()
-    max_threads = min(2, os.cpu_count() or 1) if threads is None else threads
+    max_threads = torch.get_num_threads() if threads is None else threads  # respects OMP_NUM_THREADS
+    try:
+        return _simulate(variant, runs, corridor, max_episodes, seed, base_config, on_progress, on_success,
+                         max_threads, started)
+    finally:
+        torch.set_num_threads(max_threads)
+
+
+def _simulate(variant, runs, corridor, max_episodes, seed, base_config, on_progress, on_success, max_threads,
+              started) -> VariantResult:
+    """The body of simulate_variant, with the thread count to use while many runs remain."""
     config = variant_config(variant, base_config)
     agent = Agent(config, runs, seed=seed)
     task = LiftingTask(corridor)
