@@ -27,11 +27,12 @@ from drivers.transport import DryRunTransport, SerialTransport, VisaTransport, c
 
 log = logging.getLogger(__name__)
 
-# The simulated microscope's piezo offsets: calibration and limits in the form a station file gives them.
+# The simulated microscope's piezo offsets, in the form a station file gives them: +-50 Å laterally, more than
+# the 140 lateral steps (42 Å) an episode can take, and -2.5 to 20 Å in z.
 SIMULATED_ANGSTROM_PER_VOLT = {"x": 20.0, "y": 20.0, "z": 5.0}
 SIMULATED_LIMITS = {
-    "x": ChannelLimits(-2.0, 2.0, max_step_volts=0.01, max_slew_volts_per_s=1.0),
-    "y": ChannelLimits(-2.0, 2.0, max_step_volts=0.01, max_slew_volts_per_s=1.0),
+    "x": ChannelLimits(-2.5, 2.5, max_step_volts=0.01, max_slew_volts_per_s=1.0),
+    "y": ChannelLimits(-2.5, 2.5, max_step_volts=0.01, max_slew_volts_per_s=1.0),
     "z": ChannelLimits(-0.5, 4.0, max_step_volts=0.01, max_slew_volts_per_s=1.0),
 }
 
