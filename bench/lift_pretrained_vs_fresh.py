@@ -62,6 +62,7 @@ def main() -> None:
     with Pool(args.workers) as pool:
         for tip, origin, seed, n, seconds in pool.imap_unordered(one_experiment, jobs):
             results.setdefault((tip, origin), []).append(n)
+            print(f"  {tip:<18} {origin:<11} seed {seed:>3}: n = {n} ({seconds:.0f} s)", flush=True)
     print(f"{len(jobs)} experiments in {time.perf_counter() - started:.0f} s")
     print(f"{'tip':<18} {'agent':<11} {'experiments':>11} {'failures':>8} {'mean n':>7} {'median n':>8} {'Q1-Q3':>9}")
     for tip in TIPS:
