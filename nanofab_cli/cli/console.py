@@ -28,7 +28,7 @@ def variant_table(rows: Sequence[tuple[str, dict[str, Any], float | None]], titl
     """Fig. 2D as a table: one row per variant (name, episode statistics, wall time)."""
     table = Table(title=title)
     for column in ("agent", "runs", "successes", "P(agent failure)", "median n [Q1-Q3]", "min", "max", "wall time"):
-        table.add_column(column, justify="left" if column == "agent" else "right")
+        table.add_column(column, justify="left" if column == "agent" else "right", no_wrap=column == "agent")
     for name, stats, wall in rows:
         median = "-" if stats["median"] is None else f"{stats['median']:.1f} [{stats['q1']:.1f}-{stats['q3']:.1f}]"
         table.add_row(

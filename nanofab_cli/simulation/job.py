@@ -81,6 +81,41 @@ class SimulationOutcome:
         write_json_atomically(path, self.document())
 
 
+def _variant_in_worker(variant: str, settings: SimulateSettings, corridor: Corridor, queue) -> VariantResult:
+    """One variant in a worker process, single-threaded (the other cores run the other variants)."""
+    import torch
+
+    torch.set_num_threads(1)
+    return simulate_variant(variant, settings.runs, corridor, settings.max_episodes, settings.seed,
+                            on_progress=queue.put, threads=1)
+
+
+def _run_variants_in_parallel(
+    settings: SimulateSettings, corridor: Corridor, on_progress: Callable[[Progress], None] | None, workers: int
+) -> list[VariantResult]:
+    """`--agent all`: the variants are independent, so each core runs one; the results are those of a
+    sequential run (every variant is seeded alike), in the order of the variants."""
+    import multiprocessing
+    import queue as queue_module
+    from concurrent.futures import ProcessPoolExecutor, wait
+
+    context = multiprocessing.get_context("spawn")  # no fork of a process that may hold OpenMP threads
+    with context.Manager() as manager, ProcessPoolExecutor(workers, mp_context=context) as pool:
+        progress = manager.Queue()
+        futures = [pool.submit(_variant_in_worker, v, settings, corridor, progress) for v in settings.variants]
+        pending = set(futures)
+        while pending:
+            _, pending = wait(pending, timeout=0.2)
+            while True:
+                try:
+                    update = progress.get_nowait()
+                except queue_module.Empty:
+                    break
+                if on_progress:
+                    on_progress(update)
+        return [f.result() for f in futures]
+
+
 def run(
     settings: SimulateSettings,
     corridor: Corridor,
@@ -96,11 +131,15 @@ def run(
     started = time.perf_counter()
     outcome = SimulationOutcome(settings)
     keeper = FirstSuccess() if save_agent_to is not None else None
-    for variant in settings.variants:
-        outcome.results.append(
-            simulate_variant(variant, settings.runs, corridor, settings.max_episodes, settings.seed,
-                             on_progress=on_progress, on_success=keeper)
-        )
+    workers = min(len(settings.variants), os.cpu_count() or 1)
+    if workers > 1 and keeper is None:
+        outcome.results = _run_variants_in_parallel(settings, corridor, on_progress, workers)
+    else:
+        for variant in settings.variants:
+            outcome.results.append(
+                simulate_variant(variant, settings.runs, corridor, settings.max_episodes, settings.seed,
+                                 on_progress=on_progress, on_success=keeper)
+            )
     outcome.wall_time_s = time.perf_counter() - started
     if keeper is not None:
         outcome.saved_agent = save_agent(save_agent_to, keeper, settings.as_dict())

@@ -74,3 +74,16 @@ def test_bad_input_is_one_line_and_exit_2(args, fragment):
 def test_an_unwritable_results_path_is_refused_before_running(tmp_path):
     (tmp_path / "file").write_text("x")
     one_error_line(nanofab("simulate", "--out", str(tmp_path / "file" / "r.json")), "cannot be written")
+
+
+def test_all_variants_run_side_by_side_and_each_matches_its_own_run(tmp_path):
+    together, alone = tmp_path / "all.json", tmp_path / "both.json"
+    quick = ["--runs", "2", "--seed", "3", "--tip-strength", "2.5", "--max-episodes", "6"]
+    result = nanofab("simulate", "--agent", "all", *quick, "--out", str(together))
+    assert result.returncode == 0, result.stderr
+    assert nanofab("simulate", "--agent", "both", *quick, "--out", str(alone)).returncode == 0
+    variants = read_results(together)["variants"]
+    assert [v["variant"] for v in variants] == ["both", "model-based", "rupture-avoidance", "baseline"]
+    assert variants[0]["runs"] == read_results(alone)["variants"][0]["runs"]
+    for line in ("both", "model-based", "rupture-avoidance", "baseline"):
+        assert line in result.stdout
