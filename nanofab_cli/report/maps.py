@@ -19,6 +19,7 @@ from nanofab_cli.report.value import ValuePlane
 VALUE_PANEL_IN = (3.6, 3.0)
 MAP_PANEL_IN = 3.3
 MAP_EXTRA_IN = (1.3, 1.2)  # width for the colorbar or margins, height for titles
+MAP_MIN_WIDTH_IN = 6.0
 QUADRANT_TEXT = {"x<0,y<0": (0.03, 0.03, "left", "bottom"), "x>0,y<0": (0.97, 0.03, "right", "bottom"),
                  "x<0,y>0": (0.03, 0.97, "left", "top"), "x>0,y>0": (0.97, 0.97, "right", "top")}
 
@@ -91,8 +92,9 @@ def value_figure(plane: ValuePlane) -> Figure:
 
 def _map_figure(groups: Sequence[GroupStatistics], colorbar: bool) -> tuple[Figure, np.ndarray]:
     rows, columns = _grid(len(groups))
-    fig = Figure(figsize=(MAP_PANEL_IN * columns + (MAP_EXTRA_IN[0] if colorbar else 0.4),
-                          MAP_PANEL_IN * rows + MAP_EXTRA_IN[1]), dpi=DPI, layout="constrained")
+    # At least MAP_MIN_WIDTH_IN wide, so that the title of a single panel fits.
+    width = max(MAP_MIN_WIDTH_IN, MAP_PANEL_IN * columns + (MAP_EXTRA_IN[0] if colorbar else 0.4))
+    fig = Figure(figsize=(width, MAP_PANEL_IN * rows + MAP_EXTRA_IN[1]), dpi=DPI, layout="constrained")
     axes = fig.subplots(rows, columns, sharex=True, sharey=True, squeeze=False)
     for k, ax in enumerate(axes.flat):
         if k >= len(groups):
@@ -137,8 +139,8 @@ def crossing_density_figure(groups: Sequence[GroupStatistics], height_angstrom: 
     axes.flat[0].set_xlim(-limit, limit)
     axes.flat[0].set_ylim(-limit, limit)
     fig.colorbar(mesh, ax=axes, label="share of the group's successful trajectories (%)", shrink=0.9)
-    fig.suptitle(f"Where successful trajectories cross z = {height_angstrom:g} Å, in bins of {st.CROSSING_BIN_ANGSTROM:g} Å (Fig. 3B)",
-                 fontsize=11)
+    fig.suptitle(f"Where successful trajectories cross z = {height_angstrom:g} Å (Fig. 3B)\n"
+                 f"share per {st.CROSSING_BIN_ANGSTROM:g} Å x {st.CROSSING_BIN_ANGSTROM:g} Å bin", fontsize=11)
     return fig
 
 
@@ -167,5 +169,6 @@ def early_ruptures_figure(groups: Sequence[GroupStatistics], first: int = st.EAR
     fig.legend(handles=handles, loc="outside lower center", ncol=3, frameon=False, fontsize=9,
                title="cross size: rupture height; a point on an axis counts half to each neighbouring quadrant",
                title_fontsize=9)
-    fig.suptitle(f"Ruptures in the first {first} episodes of each experiment, share per quadrant (Fig. 3C)", fontsize=11)
+    fig.suptitle(f"Ruptures in the first {first} episodes of each experiment (Fig. 3C)\n"
+                 "with the share of them in each quadrant", fontsize=11)
     return fig
