@@ -29,6 +29,8 @@ import numpy as np
 import torch
 import yaml
 
+from nanofab_cli.files import write_atomically, write_durably
+
 log = logging.getLogger(__name__)
 
 SCHEMA_VERSION = 1
@@ -220,7 +222,7 @@ class TipStore:
         path = self.folder / "calibration.yaml"
         text = yaml.safe_dump({"schema_version": SCHEMA_VERSION, "tip": self.tip, "calibration": calibration},
                               sort_keys=False)
-        _atomic_write_text(path, text)
+        write_atomically(path, text.encode())
         return path
 
     # writing ----------------------------------------------------------------------------------
@@ -237,7 +239,7 @@ class TipStore:
         write_generation(staging, memory)
         _fsync_dir(staging)
         os.rename(staging, final)
-        _atomic_write_text(self.folder / "CURRENT", final.name + "\n")
+        write_atomically(self.folder / "CURRENT", (final.name + "\n").encode())
         _fsync_dir(self.folder)
         for old in self.generations()[:-KEEP_GENERATIONS]:
             shutil.rmtree(old, ignore_errors=True)
@@ -253,7 +255,7 @@ class TipStore:
             raise ProfileError(f"{self.folder}: no earlier generation to return to")
         previous = older[-1]
         memory = load_generation(previous, expected_tip=self.tip)
-        _atomic_write_text(self.folder / "CURRENT", previous.name + "\n")
+        write_atomically(self.folder / "CURRENT", (previous.name + "\n").encode())
         shutil.rmtree(current, ignore_errors=True)
         return memory
 
@@ -272,7 +274,7 @@ def write_generation(folder: Path, memory: TipMemory) -> None:
         "experiments": memory.experiments,
         "episodes_in_memory": int(state["episodes"].max()) if state["episodes"].numel() else 0,
     }
-    _write_durably(folder / "meta.yaml", yaml.safe_dump(meta, sort_keys=False).encode())
+    write_durably(folder / "meta.yaml", yaml.safe_dump(meta, sort_keys=False).encode())
     with open(folder / "weights.pt", "wb") as f:
         torch.save(_weights_dict(state), f)
         f.flush()
@@ -282,7 +284,7 @@ def write_generation(folder: Path, memory: TipMemory) -> None:
         np.savez(f, **experience, rupture_positions_angstrom=ruptures, success_positions_angstrom=successes)
         f.flush()
         os.fsync(f.fileno())
-    _write_durably(folder / "episodes.json", json.dumps(memory.episodes).encode())
+    write_durably(folder / "episodes.json", json.dumps(memory.episodes).encode())
 
 
 def _terminal_positions(experience: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
@@ -359,19 +361,6 @@ def save_pretrained(folder: Path, memory: TipMemory) -> None:
     for old in store.generations():
         shutil.rmtree(old)
     store.save(memory)
-
-
-def _write_durably(path: Path, data: bytes) -> None:
-    with open(path, "wb") as f:
-        f.write(data)
-        f.flush()
-        os.fsync(f.fileno())
-
-
-def _atomic_write_text(path: Path, text: str) -> None:
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    _write_durably(tmp, text.encode())
-    os.replace(tmp, path)
 
 
 def _fsync_dir(path: Path) -> None:

@@ -2,10 +2,10 @@
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 from typing import Any, Sequence
 
+from nanofab_cli.files import unwritable_reason
 from nanofab_cli.report.groups import ReportError, ReportStatistics
 from nanofab_cli.report.sources import load, resolve
 
@@ -23,11 +23,9 @@ def check_out_dir(out_dir: Path) -> None:
     out_dir = Path(out_dir)
     if out_dir.exists() and not out_dir.is_dir():
         raise ReportError(f"{out_dir}: exists and is not a folder")
-    existing = out_dir
-    while not existing.exists():
-        existing = existing.parent
-    if not existing.is_dir() or not os.access(existing, os.W_OK | os.X_OK):
-        raise ReportError(f"{out_dir}: the folder {existing} cannot be written")
+    reason = unwritable_reason(out_dir / "figure.png")
+    if reason:
+        raise ReportError(f"{out_dir}: {reason}")
 
 
 def write_figures(stats: ReportStatistics, out_dir: Path) -> list[Path]:

@@ -10,6 +10,7 @@ from typing import Any, Callable
 
 from drivers.simulated.corridor import Corridor, builtin_trajectory, load_trajectory
 from nanofab_cli.agent import VARIANTS
+from nanofab_cli.files import unwritable_reason
 from nanofab_cli.simulation.results import episode_statistics, results_document, write_json_atomically
 from nanofab_cli.simulation.runner import Progress, VariantResult, simulate_variant
 
@@ -54,12 +55,9 @@ def check_writable(path: Path) -> None:
     path = Path(path)
     if path.is_dir():
         raise ValueError(f"{path}: is a directory, not a results file")
-    parent = path.parent if str(path.parent) else Path(".")
-    existing = parent
-    while not existing.exists():
-        existing = existing.parent
-    if not existing.is_dir() or not os.access(existing, os.W_OK):
-        raise ValueError(f"{path}: the folder {existing} cannot be written")
+    reason = unwritable_reason(path)
+    if reason:
+        raise ValueError(f"{path}: {reason}")
 
 
 @dataclass

@@ -3,9 +3,7 @@
 from __future__ import annotations
 
 import json
-import os
 import platform
-import tempfile
 from dataclasses import asdict
 from importlib import metadata
 from pathlib import Path
@@ -13,6 +11,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from nanofab_cli.files import write_atomically
 from nanofab_cli.simulation.runner import VariantResult
 
 SCHEMA = "nanofab.simulate/1"
@@ -68,19 +67,8 @@ def results_document(results: list[VariantResult], settings: dict[str, Any]) -> 
 
 
 def write_json_atomically(path: Path, document: dict[str, Any]) -> None:
-    """Write to a temporary file beside `path` and rename it into place: never a half-written file."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w") as f:
-            json.dump(document, f)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    """The results file, never half-written."""
+    write_atomically(path, json.dumps(document).encode())
 
 
 def read_results(path: Path) -> dict[str, Any]:
