@@ -54,7 +54,10 @@ def from_tips(tips: Sequence[str], profiles_root: Path) -> ReportStatistics:
             memory = store.load()
         except (ProfileError, ValueError) as exc:
             raise ReportError(str(exc)) from None
-        group, counts = tip_group(tip, memory.experiments, memory.episodes)
+        try:
+            group, counts = tip_group(tip, memory.experiments, memory.episodes)
+        except (KeyError, TypeError, ValueError) as exc:
+            raise ReportError(f"tip {tip}: an episode record the report cannot read ({exc.__class__.__name__}: {exc})") from None
         if not group.experiments:
             raise ReportError(f"tip {tip} has no finished experiment to report")
         groups.append(group)

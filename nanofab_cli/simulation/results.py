@@ -7,12 +7,14 @@ import platform
 from dataclasses import asdict
 from importlib import metadata
 from pathlib import Path
-from typing import Any, Sequence
+from typing import TYPE_CHECKING, Any, Sequence
 
 import numpy as np
 
 from nanofab_cli.files import write_atomically
-from nanofab_cli.simulation.runner import VariantResult
+
+if TYPE_CHECKING:  # the runner imports torch; reading a results file does not need it
+    from nanofab_cli.simulation.runner import VariantResult
 
 SCHEMA = "nanofab.simulate/1"
 

@@ -57,3 +57,19 @@ def test_report_of_a_tip_after_a_lift_draws_its_figures(tmp_path):
 
 def test_report_of_an_unknown_tip_is_one_line(tmp_path):
     one_error_line(nanofab("report", "--tips", "X", "Y", "--profiles", str(tmp_path)), "no such tip 'X'")
+
+
+def test_an_unreadable_episode_record_is_a_report_error(tmp_path):
+    from nanofab_cli.agent import Agent, AgentConfig
+    from nanofab_cli.report.groups import ReportError
+    from nanofab_cli.report.tips import from_tips
+    from nanofab_cli.store import TipMemory, TipStore
+
+    memory = TipMemory(tip="D", agent_state=Agent(AgentConfig(), 1).state_dict())
+    memory.experiments.append(experiment(1, "limit"))
+    memory.episodes.append({"experiment": 1, "episode": 1, "outcome": "rupture", "steps": 3})
+    TipStore.for_tip(tmp_path, "D").save(memory)
+    import pytest
+
+    with pytest.raises(ReportError, match="tip D: an episode record"):
+        from_tips(["D"], tmp_path)
