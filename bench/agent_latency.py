@@ -12,7 +12,7 @@ import time
 
 import torch
 
-from bench.simulate_80 import filled_agent
+from simulate_80 import filled_agent  # bench/ is on the path when run as a script
 
 
 def main() -> None:
