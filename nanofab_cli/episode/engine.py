@@ -31,6 +31,9 @@ DEFAULT_MAX_EPISODES = 150
 APPROACH_READS = 20
 """How many readings APPROACH waits for the bond before it pauses for the operator."""
 APPROACH_INTERVAL_S = 0.05
+VALUE_SNAPSHOT_EPISODES = (1, 2, 5, 10, 20, 40)
+"""After these episodes of an experiment (and after its last) the live weights go into the episode log,
+for the report's value-function figure: at most seven small snapshots per experiment."""
 
 
 class Operator(Protocol):
@@ -271,6 +274,8 @@ class LiftEngine:
             experiment["state"] = "success" if record["outcome"] == "success" else "limit"
             experiment["ended"] = now_iso()
             experiment["n"] = record["episode"] if record["outcome"] == "success" else None
+        if record["episode"] in VALUE_SNAPSHOT_EPISODES or finished:
+            record["value_snapshot_params"] = [round(v, 7) for v in self.agent.params[0].tolist()]
         self.memory.agent_state = self.agent.state_dict()
         self.store.save(self.memory)
         self._episode = None

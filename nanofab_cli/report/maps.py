@@ -54,6 +54,8 @@ def value_figure(plane: ValuePlane) -> Figure:
     rows, columns = _grid(len(plane.episodes))
     w, h = VALUE_PANEL_IN
     fig = Figure(figsize=(w * columns + 1.0, h * rows + 0.8), dpi=DPI, layout="constrained")
+    # Equal-aspect panels let the constrained layout push the first column's z label off the canvas.
+    fig.get_layout_engine().set(rect=(0.025, 0.0, 0.975, 1.0))
     axes = fig.subplots(rows, columns, sharex=True, sharey=True, squeeze=False)
     low, high = float(np.nanmin(plane.values)), float(np.nanmax(plane.values))
     # Diverging around V = 0 when V takes both signs (rupture -1 against success +1), else a plain scale.

@@ -49,6 +49,7 @@ def test_report_of_a_tip_after_a_lift_draws_its_figures(tmp_path):
     assert "confirmed" in result.stdout
     assert (figs / "fig2d_episodes.png").stat().st_size > 10_000
     assert (figs / "rupture_probability.png").exists()
+    assert (figs / "value_function.png").exists()  # from the weights lift kept after chosen episodes
     data = json.loads(nanofab("report", "--tip", "D", "--profiles", str(tmp_path), "--format", "json").stdout)
     assert data["group_label"] == "tip"
     assert data["groups"][0]["successes"] == 1
