@@ -23,6 +23,14 @@ DMM_OVERRANGE = 1.2  # the Truevolt DMMs read up to 120 % of range
 
 
 @dataclass
+
+def smallest_range(volts: float, ranges) -> float:
+    """The smallest instrument range that holds `volts`, as the instrument picks it; out of range is an error."""
+    for r in ranges:
+        if volts <= r:
+            return r
+    raise CommandError(DATA_OUT_OF_RANGE)
+
 class SourceChannel:
     mode: str = "VOLT"
     volts: float = 0.0
@@ -81,11 +89,7 @@ class B2900(ScpiInstrument):
 
     def _set_range(self, n, arguments):
         channel = self._channel(n)
-        volts = abs(parse_number(arguments))
-        fitting = [r for r in B2900_RANGES if volts <= r]
-        if not fitting:
-            raise CommandError(DATA_OUT_OF_RANGE)
-        channel.range_volts = fitting[0]
+        channel.range_volts = smallest_range(abs(parse_number(arguments)), B2900_RANGES)
 
     def _set_auto_range(self, n, arguments):
         self._channel(n).auto_range = parse_bool(arguments)
@@ -120,11 +124,7 @@ class Truevolt(ScpiInstrument):
         if first == "MIN" or first == "MAX":
             self.range_volts = RANGES_VOLTS[0] if first == "MIN" else RANGES_VOLTS[-1]
             return
-        volts = abs(parse_number(first))
-        fitting = [r for r in RANGES_VOLTS if volts <= r]
-        if not fitting:
-            raise CommandError(DATA_OUT_OF_RANGE)
-        self.range_volts = fitting[0]
+        self.range_volts = smallest_range(abs(parse_number(first)), RANGES_VOLTS)
 
     def _set_nplc(self, n, arguments):
         nplc = parse_number(arguments)
