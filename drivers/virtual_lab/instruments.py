@@ -22,8 +22,6 @@ B2900_RANGES = (0.2, 2.0, 20.0, 200.0)
 DMM_OVERRANGE = 1.2  # the Truevolt DMMs read up to 120 % of range
 
 
-@dataclass
-
 def smallest_range(volts: float, ranges) -> float:
     """The smallest instrument range that holds `volts`, as the instrument picks it; out of range is an error."""
     for r in ranges:
@@ -31,6 +29,8 @@ def smallest_range(volts: float, ranges) -> float:
             return r
     raise CommandError(DATA_OUT_OF_RANGE)
 
+
+@dataclass
 class SourceChannel:
     mode: str = "VOLT"
     volts: float = 0.0
