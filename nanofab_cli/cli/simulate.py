@@ -22,16 +22,19 @@ AGENT_CHOICES = ("both", "model-based", "rupture-avoidance", "baseline", "all")
 @click.option("--max-episodes", type=click.IntRange(min=1), default=150, show_default=True,
               help="A run that has not succeeded after this many episodes is an agent failure.")
 @click.option("--seed", type=int, default=0, show_default=True, help="The same seed gives the same results.")
+@click.option("--shards", type=click.IntRange(min=1), default=2, show_default=True,
+              help="Split the runs into this many independent batches, run in parallel on up to as many cores. "
+                   "The results depend on --seed and --shards only, never on the machine.")
 @click.option("--out", type=click.Path(path_type=Path, dir_okay=False), help="Write the results file (JSON) here.")
 @click.option("--save-agent", type=click.Path(path_type=Path, file_okay=False),
               help="Save the first run to succeed as a pretrained agent (profile folder), e.g. profiles/pretrained.")
-def simulate(runs, agent, trajectory, tip_strength, max_episodes, seed, out, save_agent) -> None:
+def simulate(runs, agent, trajectory, tip_strength, max_episodes, seed, shards, out, save_agent) -> None:
     """Run many independent agents at once against the synthetic corridor task."""
     from drivers.simulated.corridor import TrajectoryError
     from nanofab_cli.simulation import job
 
     try:
-        settings = job.SimulateSettings(runs, agent, trajectory, tip_strength, max_episodes, seed)
+        settings = job.SimulateSettings(runs, agent, trajectory, tip_strength, max_episodes, seed, shards)
         corridor = job.build_corridor(settings)
         if out is not None:
             job.check_writable(out)

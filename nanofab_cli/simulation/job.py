@@ -15,6 +15,13 @@ from nanofab_cli.simulation.results import episode_statistics, results_document,
 from nanofab_cli.simulation.runner import Progress, VariantResult, simulate_variant
 
 
+RUN_SHARDS = 2
+"""The runs of each variant are split into this many shards, computed in parallel on up to as many cores.
+
+Each shard is one batched computation on one thread with its own random stream, so the results depend
+only on the seed and the shard count: never on the machine's cores or on what else it is running."""
+
+
 @dataclass(frozen=True)
 class SimulateSettings:
     runs: int = 80
@@ -23,6 +30,7 @@ class SimulateSettings:
     tip_strength: float = 1.0
     max_episodes: int = 150
     seed: int = 0
+    shards: int = RUN_SHARDS
 
     def __post_init__(self) -> None:
         if self.runs < 1:
@@ -31,6 +39,8 @@ class SimulateSettings:
             raise ValueError(f"--max-episodes must be at least 1, got {self.max_episodes}")
         if not self.tip_strength > 0:
             raise ValueError(f"--tip-strength must be positive, got {self.tip_strength}")
+        if self.shards < 1:
+            raise ValueError(f"--shards must be at least 1, got {self.shards}")
         if self.agent != "all" and self.agent not in VARIANTS:
             raise ValueError(f"unknown agent {self.agent!r}; choose one of {', '.join(VARIANTS)} or all")
 
@@ -79,39 +89,98 @@ class SimulationOutcome:
         write_json_atomically(path, self.document())
 
 
-def _variant_in_worker(variant: str, settings: SimulateSettings, corridor: Corridor, queue) -> VariantResult:
-    """One variant in a worker process, single-threaded (the other cores run the other variants)."""
+@dataclass(frozen=True)
+class Shard:
+    """Every `count`-th run of one variant, from run `index` on, with its own random stream."""
+
+    variant: str
+    index: int
+    count: int
+
+    def run_ids(self, runs: int) -> list[int]:
+        return list(range(self.index, runs, self.count))
+
+    def seed(self, seed: int) -> int:
+        """The shard's seed; one shard keeps the user's seed itself."""
+        if self.count == 1:
+            return seed
+        import numpy as np
+
+        state = np.random.SeedSequence([seed % 2**63, self.index, self.count]).generate_state(1, np.uint64)
+        return int(state[0] >> np.uint64(1))
+
+
+def shards_of(settings: SimulateSettings) -> list[Shard]:
+    count = min(settings.shards, settings.runs)
+    return [Shard(v, i, count) for v in settings.variants for i in range(count)]
+
+
+def _run_shard(shard: Shard, settings: SimulateSettings, corridor: Corridor, on_progress=None, on_success=None
+               ) -> VariantResult:
+    """One shard, single-threaded; its records carry the global run numbers."""
     import torch
 
+    threads = torch.get_num_threads()
     torch.set_num_threads(1)
-    return simulate_variant(variant, settings.runs, corridor, settings.max_episodes, settings.seed,
-                            on_progress=queue.put, threads=1)
+    try:
+        run_ids = shard.run_ids(settings.runs)
+        success = None if on_success is None else (lambda row, agent: on_success(run_ids[row], agent))
+        result = simulate_variant(shard.variant, len(run_ids), corridor, settings.max_episodes,
+                                  shard.seed(settings.seed), on_progress=on_progress, on_success=success, threads=1)
+    finally:
+        torch.set_num_threads(threads)
+    for record in result.runs:
+        record.run = run_ids[record.run]
+    result.showcase.run = run_ids[result.showcase.run]
+    return result
 
 
-def _run_variants_in_parallel(
-    settings: SimulateSettings, corridor: Corridor, on_progress: Callable[[Progress], None] | None, workers: int
-) -> list[VariantResult]:
-    """`--agent all`: the variants are independent, so each core runs one; the results are those of a
-    sequential run (every variant is seeded alike), in the order of the variants."""
+def _shard_in_worker(shard: Shard, settings: SimulateSettings, corridor: Corridor, queue) -> VariantResult:
+    return _run_shard(shard, settings, corridor, on_progress=lambda p: queue.put((shard.index, p)))
+
+
+class _ProgressOfShards:
+    """Adds up the progress of a variant's shards into the progress of the variant."""
+
+    def __init__(self, on_progress: Callable[[Progress], None] | None, runs: int):
+        self.on_progress, self.runs = on_progress, runs
+        self.latest: dict[tuple[str, int], Progress] = {}
+
+    def __call__(self, shard_index: int, p: Progress) -> None:
+        if self.on_progress is None:
+            return
+        self.latest[(p.variant, shard_index)] = p
+        mine = [q for (variant, _), q in self.latest.items() if variant == p.variant]
+        self.on_progress(Progress(p.variant, max(q.episode for q in mine), sum(q.finished for q in mine),
+                                  sum(q.successes for q in mine), self.runs))
+
+
+def _run_shards_in_parallel(shards: list[Shard], settings: SimulateSettings, corridor: Corridor,
+                            progress: _ProgressOfShards, workers: int) -> list[VariantResult]:
     import multiprocessing
     import queue as queue_module
     from concurrent.futures import ProcessPoolExecutor, wait
 
     context = multiprocessing.get_context("spawn")  # no fork of a process that may hold OpenMP threads
     with context.Manager() as manager, ProcessPoolExecutor(workers, mp_context=context) as pool:
-        progress = manager.Queue()
-        futures = [pool.submit(_variant_in_worker, v, settings, corridor, progress) for v in settings.variants]
+        updates = manager.Queue()
+        futures = [pool.submit(_shard_in_worker, shard, settings, corridor, updates) for shard in shards]
         pending = set(futures)
         while pending:
             _, pending = wait(pending, timeout=0.2)
             while True:
                 try:
-                    update = progress.get_nowait()
+                    progress(*updates.get_nowait())
                 except queue_module.Empty:
                     break
-                if on_progress:
-                    on_progress(update)
         return [f.result() for f in futures]
+
+
+def _merge(variant: str, parts: list[VariantResult]) -> VariantResult:
+    """The shards of one variant as one result: runs in order, the showcase of run 0."""
+    runs = sorted((record for part in parts for record in part.runs), key=lambda record: record.run)
+    showcase = next(part.showcase for part in parts if part.showcase.run == 0)
+    return VariantResult(variant, runs, showcase, max(part.wall_time_s for part in parts))
 
 
 def run(
@@ -120,24 +189,30 @@ def run(
     on_progress: Callable[[Progress], None] | None = None,
     save_agent_to: Path | None = None,
 ) -> SimulationOutcome:
-    """Every requested variant, each as one batched computation of all its runs, with the same seed.
+    """Every requested variant, its runs in `settings.shards` shards, computed in parallel where cores allow.
 
-    With `save_agent_to`, the first run to succeed is written there as a pretrained agent (P-agent).
+    With `save_agent_to`, the first run to succeed is written there as a pretrained agent (P-agent);
+    the shards then run one after another in this process, with the same results.
     """
     from nanofab_cli.simulation.pretrained import FirstSuccess, save_agent
 
     started = time.perf_counter()
     outcome = SimulationOutcome(settings)
     keeper = FirstSuccess() if save_agent_to is not None else None
-    workers = min(len(settings.variants), os.cpu_count() or 1)
+    shards = shards_of(settings)
+    progress = _ProgressOfShards(on_progress, settings.runs)
+    workers = min(len(shards), os.cpu_count() or 1)
     if workers > 1 and keeper is None:
-        outcome.results = _run_variants_in_parallel(settings, corridor, on_progress, workers)
+        parts = _run_shards_in_parallel(shards, settings, corridor, progress, workers)
     else:
-        for variant in settings.variants:
-            outcome.results.append(
-                simulate_variant(variant, settings.runs, corridor, settings.max_episodes, settings.seed,
-                                 on_progress=on_progress, on_success=keeper)
-            )
+        parts = [
+            _run_shard(shard, settings, corridor, on_progress=lambda p, i=shard.index: progress(i, p), on_success=keeper)
+            for shard in shards
+        ]
+    outcome.results = [
+        _merge(variant, [part for shard, part in zip(shards, parts) if shard.variant == variant])
+        for variant in settings.variants
+    ]
     outcome.wall_time_s = time.perf_counter() - started
     if keeper is not None:
         outcome.saved_agent = save_agent(save_agent_to, keeper, settings.as_dict())

@@ -10,15 +10,20 @@ from nanofab_cli.store import TipMemory, now_iso, save_pretrained
 
 
 class FirstSuccess:
-    """Keeps the agent of the first run to succeed (the earliest episode; the lowest run among equals)."""
+    """Keeps the agent of the first run to succeed (the earliest episode; the lowest run among equals).
+
+    Shards report their successes one shard after another, so the order of the calls decides nothing.
+    """
 
     def __init__(self) -> None:
         self.run: int | None = None
         self.agent: Agent | None = None
+        self._rank: tuple[int, int] | None = None
 
     def __call__(self, run: int, agent: Agent) -> None:
-        if self.agent is None:
-            self.run, self.agent = run, agent
+        rank = (int(agent.episodes[0]), run)
+        if self._rank is None or rank < self._rank:
+            self.run, self.agent, self._rank = run, agent, rank
 
 
 def save_agent(folder: Path, keeper: FirstSuccess, settings: dict[str, Any]) -> bool:

@@ -1,0 +1,58 @@
+"""The simulate job: runs split into shards, computed in parallel or not, with the same results."""
+
+import torch
+
+from drivers.simulated.corridor import Corridor
+from nanofab_cli.agent import Agent, AgentConfig
+from nanofab_cli.simulation import job
+from nanofab_cli.simulation.pretrained import FirstSuccess
+from nanofab_cli.simulation.runner import simulate_variant
+
+QUICK = dict(tip_strength=2.5, max_episodes=5)
+
+
+def records(outcome):
+    return [[(r.run, r.n, r.episode_lengths, r.ruptures) for r in v.runs] for v in outcome.results]
+
+
+def test_every_run_is_in_exactly_one_shard():
+    settings = job.SimulateSettings(runs=7, agent="all", shards=3)
+    shards = job.shards_of(settings)
+    assert len(shards) == 4 * 3
+    for variant in settings.variants:
+        ids = sorted(i for s in shards if s.variant == variant for i in s.run_ids(7))
+        assert ids == list(range(7))
+    assert len({s.seed(0) for s in shards if s.variant == "both"}) == 3  # each shard its own random stream
+    assert job.shards_of(job.SimulateSettings(runs=1, shards=4)) == [job.Shard("both", 0, 1)]
+
+
+def test_results_do_not_depend_on_the_cores_that_computed_them(monkeypatch):
+    settings = job.SimulateSettings(runs=4, seed=5, **QUICK)
+    corridor = job.build_corridor(settings)
+    parallel = job.run(settings, corridor)
+    monkeypatch.setattr(job.os, "cpu_count", lambda: 1)
+    sequential = job.run(settings, corridor)
+    assert records(parallel) == records(sequential)
+    assert [r.run for r in parallel.results[0].runs] == [0, 1, 2, 3]
+    assert parallel.results[0].showcase.run == 0
+
+
+def test_one_shard_is_the_plain_batched_run_with_the_users_seed():
+    settings = job.SimulateSettings(runs=3, seed=2, shards=1, **QUICK)
+    corridor = job.build_corridor(settings)
+    direct = simulate_variant("both", 3, Corridor.builtin(2.5), max_episodes=5, seed=2, threads=1)
+    assert records(job.run(settings, corridor))[0] == [(r.run, r.n, r.episode_lengths, r.ruptures) for r in direct.runs]
+
+
+def test_the_kept_pretrained_agent_is_the_earliest_success_whatever_order_shards_report_in():
+    def agent_after(episodes):
+        agent = Agent(AgentConfig(), 1)
+        agent.episodes = torch.tensor([episodes])
+        return agent
+
+    keeper = FirstSuccess()
+    keeper(4, agent_after(9))
+    keeper(1, agent_after(3))
+    keeper(0, agent_after(3))
+    keeper(2, agent_after(5))
+    assert keeper.run == 0 and int(keeper.agent.episodes[0]) == 3
