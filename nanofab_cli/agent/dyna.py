@@ -6,8 +6,9 @@ a random action. The successor's reward is -1 (terminal) at a known rupture posi
 at a known success position and +0.01 otherwise.
 
 The model depends only on the experience, which is fixed while the network trains, so the samples of
-many training steps are drawn in one vectorised call. Positions are walked as lattice keys: a step
-adds a constant to a key, and membership is one sorted search per run.
+many training steps are drawn in one vectorised call. Positions are walked as run-tagged lattice keys:
+a step adds a constant to a key, and membership is one sorted search over all runs' keys, done only
+for the samples still walking.
 """
 
 from __future__ import annotations
@@ -15,7 +16,7 @@ from __future__ import annotations
 import torch
 
 from nanofab_cli.agent import lattice
-from nanofab_cli.agent.replay import PACKED_TO_ANGSTROM, KnownPositions, contains, pack
+from nanofab_cli.agent.replay import PACKED_TO_ANGSTROM, KnownPositions, contains_tagged, pack
 
 STEP_REWARD = 0.01
 SUCCESS_REWARD = 1.0
@@ -29,17 +30,19 @@ def model_samples(
     runs = known.visited_count.shape[0]
     pick = (torch.rand(runs, n, generator=generator) * known.visited_count.unsqueeze(1)).long()
     pick = torch.minimum(pick, (known.visited_count - 1).clamp(min=0).unsqueeze(1))
-    position = known.visited[known.visited_offset.unsqueeze(1) + pick]
+    row = torch.arange(runs).unsqueeze(1)
+    position = lattice.with_row(known.visited[known.visited_offset.unsqueeze(1) + pick], row)
     walk_length = torch.randint(0, max_walk + 1, (runs, n), generator=generator)
     moves = torch.randint(0, len(lattice.MODEL_WALK_STEPS), (max_walk, runs, n), generator=generator)
     for step in range(max_walk):
-        proposal = position + lattice.MODEL_WALK_KEY_STEPS[moves[step]]
-        take = (walk_length > step) & ~contains(known.ruptures, proposal)
-        position = torch.where(take, proposal, position)
+        walking = (walk_length > step).nonzero(as_tuple=True)
+        here = position[walking]
+        proposal = here + lattice.MODEL_WALK_KEY_STEPS[moves[step][walking]]
+        position[walking] = torch.where(contains_tagged(known.rupture_keys, proposal), here, proposal)
     action = torch.randint(0, lattice.N_ACTIONS, (runs, n), generator=generator)
     successor = position + lattice.ACTION_KEY_STEPS[action]
-    rupture = contains(known.ruptures, successor)
-    success = contains(known.successes, successor) & ~rupture
+    rupture = contains_tagged(known.rupture_keys, successor)
+    success = contains_tagged(known.success_keys, successor) & ~rupture
     reward = torch.full((runs, n), STEP_REWARD)
     reward[success] = SUCCESS_REWARD
     reward[rupture] = RUPTURE_REWARD

@@ -48,6 +48,11 @@ def split_key(k: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     return k >> (3 * _BITS), index
 
 
+def with_row(k: torch.Tensor, row: torch.Tensor) -> torch.Tensor:
+    """Untagged keys tagged with the run they belong to (as `key(index, row)` would tag them)."""
+    return k | (row.to(torch.int64) << (3 * _BITS))
+
+
 def strip_row(k: torch.Tensor) -> torch.Tensor:
     """A key without its run tag."""
     return k & ((1 << (3 * _BITS)) - 1)

@@ -50,6 +50,14 @@ def contains(sorted_rows: torch.Tensor, query: torch.Tensor) -> torch.Tensor:
     return sorted_rows.gather(1, i) == query
 
 
+def contains_tagged(sorted_keys: torch.Tensor, query: torch.Tensor) -> torch.Tensor:
+    """True where a run-tagged key (any shape) is among the sorted run-tagged keys (1-D) of all runs."""
+    if sorted_keys.numel() == 0:
+        return torch.zeros(query.shape, dtype=torch.bool)
+    i = torch.searchsorted(sorted_keys, query).clamp_(max=sorted_keys.numel() - 1)
+    return sorted_keys[i] == query
+
+
 class KnownPositions(NamedTuple):
     """What the environment model knows, as lattice keys (see `lattice.key`)."""
 
@@ -63,6 +71,10 @@ class KnownPositions(NamedTuple):
     """(runs, m) each run's known rupture positions, sorted and padded."""
     successes: torch.Tensor
     """(runs, m) each run's known success positions, sorted and padded."""
+    rupture_keys: torch.Tensor
+    """All runs' known rupture positions as one sorted 1-D tensor of run-tagged keys."""
+    success_keys: torch.Tensor
+    """All runs' known success positions as one sorted 1-D tensor of run-tagged keys."""
 
 
 class Experience:
@@ -161,6 +173,8 @@ class Experience:
             visited_count=count,
             ruptures=_padded_rows(ruptures, lattice.split_key(ruptures)[0], self.runs),
             successes=_padded_rows(successes, lattice.split_key(successes)[0], self.runs),
+            rupture_keys=ruptures,
+            success_keys=successes,
         )
 
 

@@ -1,7 +1,7 @@
 import torch
 
 from nanofab_cli.agent import lattice
-from nanofab_cli.agent.replay import Experience, contains
+from nanofab_cli.agent.replay import Experience, contains, contains_tagged
 
 
 def add(experience, s, a, r, s2, terminal):
@@ -78,3 +78,15 @@ def test_state_dict_round_trip_is_exact():
     assert torch.equal(again.size, experience.size)
     assert torch.equal(again.data[:, :7], experience.data[:, :7])
     assert torch.equal(again.priority[:, :7], experience.priority[:, :7])
+
+
+def test_tagged_membership_matches_the_per_run_rows():
+    experience = Experience(runs=2)
+    keys = torch.tensor([[3, 9, 12], [5, 9, 40]])
+    rows = torch.arange(2).unsqueeze(1).expand(-1, 3)
+    tagged = torch.sort(lattice.with_row(keys, rows).flatten()).values
+    query = torch.tensor([[9, 5, 12, 40], [9, 5, 12, 40]])
+    expected = [[True, False, True, False], [True, True, False, True]]
+    assert contains_tagged(tagged, lattice.with_row(query, torch.arange(2).unsqueeze(1))).tolist() == expected
+    assert not contains_tagged(torch.empty(0, dtype=torch.long), query).any()
+    assert experience.known_positions().rupture_keys.numel() == 0
