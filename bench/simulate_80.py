@@ -1,14 +1,18 @@
 """Benchmark of `nanofab simulate --runs 80` (both) and of one training step for 80 runs and for 1.
 
-    .venv/bin/python bench/simulate_80.py [--runs 80] [--seed 0] [--skip-simulation]
+    .venv/bin/python bench/simulate_80.py [--runs 80] [--seed 0] [--shards 2] [--skip-simulation]
 
-Prints the wall time and the Fig. 2D table, then the median time of one training step (batch 30,
-including replay and Dyna sampling) at 80 runs and at 1 run. Timings are printed, never asserted.
+Runs the same job as the command (its runs in shards, in parallel on the machine's cores) and prints
+the wall time, the CPU time of every process and the Fig. 2D statistics, then the median time of one
+training step (batch 30, including replay and Dyna sampling) at 80 runs and at 1 run, on one thread.
+Timings are printed, never asserted.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
+import resource
 import statistics
 import time
 
@@ -16,8 +20,8 @@ import torch
 
 from drivers.simulated.corridor import Corridor
 from nanofab_cli.agent import Agent, AgentConfig, lattice
+from nanofab_cli.simulation import job
 from nanofab_cli.simulation.results import episode_statistics
-from nanofab_cli.simulation.runner import simulate_variant
 
 
 def filled_agent(runs: int, episodes: int = 20, steps: int = 60, seed: int = 0) -> Agent:
@@ -38,13 +42,13 @@ def filled_agent(runs: int, episodes: int = 20, steps: int = 60, seed: int = 0) 
 
 
 def time_training_step(runs: int, repeats: int = 5) -> float:
-    """Median seconds per training step of `train()` (2000 steps after >= 10 episodes)."""
+    """Median CPU seconds per training step of `train()` (2000 steps after >= 10 episodes), one thread."""
     agent = filled_agent(runs)
     times = []
     for _ in range(repeats):
-        started = time.perf_counter()
+        started = time.process_time()
         steps = agent.train()
-        times.append((time.perf_counter() - started) / steps)
+        times.append((time.process_time() - started) / steps)
     return statistics.median(times)
 
 
@@ -52,16 +56,22 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--runs", type=int, default=80)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--shards", type=int, default=job.RUN_SHARDS)
     parser.add_argument("--skip-simulation", action="store_true")
     args = parser.parse_args()
-    print(f"torch {torch.__version__}, {torch.get_num_threads()} threads")
+    torch.set_num_threads(1)
+    print(f"torch {torch.__version__}, {os.cpu_count()} cores")
     if not args.skip_simulation:
-        started, started_cpu = time.perf_counter(), time.process_time()
-        result = simulate_variant("both", args.runs, Corridor.builtin(), seed=args.seed)
-        wall, cpu = time.perf_counter() - started, time.process_time() - started_cpu
+        settings = job.SimulateSettings(runs=args.runs, seed=args.seed, shards=args.shards)
+        started = time.perf_counter()
+        outcome = job.run(settings, Corridor.builtin())
+        wall = time.perf_counter() - started
+        children = resource.getrusage(resource.RUSAGE_CHILDREN)
+        cpu = time.process_time() + children.ru_utime + children.ru_stime
+        (result,) = outcome.results
         stats = episode_statistics([r.n for r in result.runs])
-        print(f"simulate --runs {args.runs} (both, seed {args.seed}): wall time {wall:.1f} s, CPU time {cpu:.1f} s "
-              f"(CPU > wall: both cores used; wall > CPU: the cores were shared with other work)")
+        print(f"simulate --runs {args.runs} (both, seed {args.seed}, {args.shards} shards): wall time {wall:.1f} s, "
+              f"CPU time of all processes {cpu:.1f} s, slowest shard {result.wall_time_s:.1f} s")
         print(f"  successes {stats['successes']}/{stats['runs']}, P(agent failure) "
               f"{stats['agent_failure_probability']:.3f}, median n {stats['median']} "
               f"[{stats['q1']}-{stats['q3']}], min {stats['min']}, max {stats['max']}")

@@ -33,8 +33,13 @@ class AgentConfig:
     """alpha of prioritized replay: P(i) is proportional to (|TD error| + priority_epsilon) ** alpha."""
     priority_epsilon: float = 1e-3
     """Keeps every transition sampleable after its TD error has shrunk."""
-    input_scale_per_angstrom: float = 1.0
-    """The network sees positions in Å (chosen in the simulation: 0.1 and 0.25 learned more slowly)."""
+    input_scale_per_angstrom: float = 3.0
+    """The network sees positions in units of 1/3 Å, about one lateral step (the paper leaves the units open).
+
+    Chosen in the simulation (`both`, 80 runs, seed 0 unless noted, successes of 80): 0.3 → 68;
+    1 (Å) → 72 and 72 (seeds 0, 1); 2 → 78 and 74; 3 → 79 and 79; 5 → 77. Larger inputs make the
+    tanh units sharper, and far fewer runs end in the dead end above the lower hose (climbing
+    straight up into the upper narrow band); 1/3 Å is where the failures were fewest."""
 
     def __post_init__(self) -> None:
         if self.T_act <= 0:

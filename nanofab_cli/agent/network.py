@@ -58,6 +58,18 @@ def output_mask() -> torch.Tensor:
 _MASK = output_mask()
 
 
+def dueling_combination() -> torch.Tensor:
+    """The (6, 5) matrix that turns the output layer [V, A_1..A_5] into Q_i = V + A_i - mean(A)."""
+    combine = torch.zeros(N_OUTPUT, N_ACTIONS)
+    combine[0, :] = 1.0
+    combine[1:, :] = torch.eye(N_ACTIONS) - 1.0 / N_ACTIONS
+    return combine
+
+
+_COMBINE = dueling_combination()
+_COMBINE_T = _COMBINE.t().contiguous()
+
+
 def views(flat: torch.Tensor) -> dict[str, torch.Tensor]:
     """The named layers of (runs, N_PARAMS) parameters, as views that share its storage."""
     runs = flat.shape[0]
@@ -85,16 +97,12 @@ def forward(p: dict[str, torch.Tensor], x: torch.Tensor) -> tuple[torch.Tensor, 
     h1 = torch.baddbmm(p["b1"].unsqueeze(1), x, p["W1"]).tanh_()
     h2 = torch.baddbmm(p["b2"].unsqueeze(1), h1, p["W2"]).tanh_()
     out = torch.baddbmm(p["b3"].unsqueeze(1), h2, p["W3"])
-    value, advantage = out[..., :1], out[..., 1:]
-    q = value + advantage - advantage.mean(dim=-1, keepdim=True)
-    return q, Activations(x, h1, h2)
+    return torch.matmul(out, _COMBINE), Activations(x, h1, h2)
 
 
 def backward(p: dict[str, torch.Tensor], acts: Activations, grad_q: torch.Tensor) -> torch.Tensor:
     """Gradient (runs, N_PARAMS) of a loss whose gradient with respect to Q is grad_q (runs, batch, 5)."""
-    grad_value = grad_q.sum(dim=-1, keepdim=True)
-    grad_advantage = grad_q - grad_q.mean(dim=-1, keepdim=True)
-    grad_out = torch.cat([grad_value, grad_advantage], dim=-1)
+    grad_out = torch.matmul(grad_q, _COMBINE_T)
     grad_w3 = torch.bmm(acts.h2.transpose(1, 2), grad_out).mul_(_MASK)
     grad_h2 = torch.bmm(grad_out, p["W3"].transpose(1, 2)).mul_(1.0 - acts.h2 * acts.h2)
     grad_w2 = torch.bmm(acts.h1.transpose(1, 2), grad_h2)
