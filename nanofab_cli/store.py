@@ -326,7 +326,7 @@ def load_generation(folder: Path, expected_tip: str | None = None) -> TipMemory:
         raise ProfileError(f"{folder / 'weights.pt'}: damaged ({exc.__class__.__name__}: {str(exc)[:80]})") from None
     try:
         with np.load(folder / "experience.npz", allow_pickle=False) as npz:
-            experience = {k: npz[k] for k in ("data", "priority", "size", "max_priority")}
+            experience = {k: npz[k] for k in ("data", "priority", "size", "max_priority", "inherited") if k in npz}
     except Exception as exc:
         raise ProfileError(f"{folder / 'experience.npz'}: damaged ({exc.__class__.__name__})") from None
     try:

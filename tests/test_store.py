@@ -29,11 +29,13 @@ def assert_same_agent(a: dict, b: dict):
     n = int(a["experience"]["size"].max())
     assert torch.equal(a["experience"]["data"][:, :n], b["experience"]["data"][:, :n])
     assert torch.equal(a["experience"]["priority"][:, :n], b["experience"]["priority"][:, :n])
+    assert torch.equal(a["experience"]["inherited"], b["experience"]["inherited"])
 
 
 def test_save_and_load_round_trip_is_exact(tmp_path):
     store = TipStore.for_tip(tmp_path, "D")
     memory = memory_with_experience()
+    memory.agent_state["experience"]["inherited"] = torch.tensor([3])  # as a pretrained start marks it
     store.save(memory)
     loaded = store.load()
     assert_same_agent(memory.agent_state, loaded.agent_state)

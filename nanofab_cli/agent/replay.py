@@ -78,13 +78,21 @@ class KnownPositions(NamedTuple):
 
 
 class Experience:
-    """All real transitions of each run, with their replay priorities."""
+    """All real transitions of each run, with their replay priorities.
+
+    The first `inherited` transitions of a run came with the pretrained memory it started from, made
+    with another tip. They are replayed and their states start model samples like any others, but the
+    environment model's known rupture and success positions are this tip's own: a position where the
+    bond of another tip broke says little about this one, and taken as certain it would fence off the
+    path this tip needs (see the README's P-agent figures).
+    """
 
     def __init__(self, runs: int, capacity: int = 256):
         self.data = torch.zeros(runs, capacity, _WIDTH)
         self.priority = torch.zeros(runs, capacity)
         self.size = torch.zeros(runs, dtype=torch.long)
         self.max_priority = torch.ones(runs)
+        self.inherited = torch.zeros(runs, dtype=torch.long)
 
     @property
     def runs(self) -> int:
@@ -97,6 +105,7 @@ class Experience:
             "priority": self.priority[:, :n].clone(),
             "size": self.size.clone(),
             "max_priority": self.max_priority.clone(),
+            "inherited": self.inherited.clone(),
         }
 
     @classmethod
@@ -107,12 +116,19 @@ class Experience:
         out.priority[:, :n] = state["priority"]
         out.size = state["size"].clone()
         out.max_priority = state["max_priority"].clone()
+        if "inherited" in state:  # profiles written before it existed inherited nothing
+            out.inherited = state["inherited"].clone().long()
         return out
+
+    def mark_inherited(self) -> None:
+        """Everything recorded so far came from another tip (a pretrained memory handed to a new tip)."""
+        self.inherited = self.size.clone()
 
     def select(self, rows: torch.Tensor) -> None:
         """Keep only the given runs (rows), in that order."""
         self.data, self.priority = self.data[rows], self.priority[rows]
         self.size, self.max_priority = self.size[rows], self.max_priority[rows]
+        self.inherited = self.inherited[rows]
 
     def add(self, s, a, r, s2, terminal, mask: torch.Tensor) -> None:
         """Append one transition (lattice indices) to each run where mask is True, at the highest priority."""
@@ -155,10 +171,11 @@ class Experience:
         """The sets of positions the environment model is built on, for every run at once."""
         used = int(self.size.max())
         data = self.data[:, :used]
-        valid = torch.arange(used).unsqueeze(0) < self.size.unsqueeze(1)
+        index = torch.arange(used).unsqueeze(0)
+        valid = index < self.size.unsqueeze(1)
         row = torch.arange(self.runs).unsqueeze(1).expand(-1, used)
         s, s2 = data[..., _S].long(), data[..., _S2].long()
-        terminal = (data[..., _TERMINAL] > 0) & valid
+        terminal = (data[..., _TERMINAL] > 0) & valid & (index >= self.inherited.unsqueeze(1))
         reward = data[..., _R]
         ruptures = torch.unique(lattice.key(s2, row)[terminal & (reward < 0)])
         successes = torch.unique(lattice.key(s2, row)[terminal & (reward > 0)])

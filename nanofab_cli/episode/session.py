@@ -57,6 +57,7 @@ def starting_memory(tip: str, origin: str, seed: int) -> TipMemory:
         pretrained = load_pretrained()
         agent = Agent.from_state_dict(pretrained.agent_state)
         agent.generator.manual_seed(seed)
+        agent.experience.mark_inherited()
         return TipMemory(tip=tip, agent_state=agent.state_dict(), origin="pretrained")
     return TipMemory(tip=tip, agent_state=Agent(AgentConfig(), runs=1, seed=seed).state_dict(), origin="fresh")
 

@@ -90,3 +90,23 @@ def test_tagged_membership_matches_the_per_run_rows():
     assert contains_tagged(tagged, lattice.with_row(query, torch.arange(2).unsqueeze(1))).tolist() == expected
     assert not contains_tagged(torch.empty(0, dtype=torch.long), query).any()
     assert experience.known_positions().rupture_keys.numel() == 0
+
+
+def test_ruptures_inherited_from_another_tip_are_not_known_to_the_model():
+    experience = Experience(1)
+    one = torch.ones(1, dtype=torch.bool)
+    step = lambda s, s2, r, t: experience.add(  # noqa: E731
+        torch.tensor([s]), torch.zeros(1, dtype=torch.long), torch.tensor([r]), torch.tensor([s2]), torch.tensor([t]), one)
+    step([0, 0, 0], [0, 0, 1], 0.01, False)
+    step([0, 0, 1], [0, 0, 2], -1.0, True)  # the pretrained tip's rupture
+    experience.mark_inherited()
+    step([0, 0, 0], [1, 0, 1], 0.01, False)
+    step([1, 0, 1], [1, 0, 2], -1.0, True)  # this tip's rupture
+    known = experience.known_positions()
+    theirs, ours = lattice.key(torch.tensor([[[0, 0, 2]]])), lattice.key(torch.tensor([[[1, 0, 2]]]))
+    assert not contains(known.ruptures, theirs).any() and contains(known.ruptures, ours).all()
+    assert known.visited_count.tolist() == [3]  # (0,0,0), (0,0,1), (1,0,1): inherited states still start samples
+    again = Experience.from_state_dict(experience.state_dict())
+    assert again.inherited.tolist() == [2]
+    older = {k: v for k, v in experience.state_dict().items() if k != "inherited"}
+    assert Experience.from_state_dict(older).inherited.tolist() == [0]

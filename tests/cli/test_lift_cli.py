@@ -104,6 +104,7 @@ def test_pretrained_starts_from_the_shipped_memory_from_any_directory(tmp_path):
     shipped_size = int(shipped.agent_state["experience"]["size"][0])
     assert int(memory.agent_state["experience"]["size"][0]) == shipped_size + memory.episodes[0]["steps"]
     assert int(memory.agent_state["episodes"][0]) == int(shipped.agent_state["episodes"][0]) + 1
+    assert int(memory.agent_state["experience"]["inherited"][0]) == shipped_size  # the shipped part is another tip's
 
 
 @pytest.mark.parametrize(
