@@ -1,7 +1,7 @@
 schema_version: 1
 tip: pretrained
-created: '2026-12-12T07:01:46+00:00'
-saved: '2026-12-12T07:01:46+00:00'
+created: '2026-12-12T10:03:56+00:00'
+saved: '2026-12-12T10:03:57+00:00'
 origin: pretrained
 agent_config:
   T_act: 0.004
@@ -16,14 +16,14 @@ agent_config:
   dyna_max_walk: 4
   priority_exponent: 1.0
   priority_epsilon: 0.001
-  input_scale_per_angstrom: 1.0
+  input_scale_per_angstrom: 3.0
 experiments:
 - number: 0
   state: success
-  n: 22
+  n: 14
   started: null
-  ended: '2026-12-12T07:01:46+00:00'
-  source: nanofab simulate, run 0
+  ended: '2026-12-12T10:03:56+00:00'
+  source: nanofab simulate, run 3
   settings:
     runs: 4
     agent: both
@@ -31,5 +31,6 @@ experiments:
     tip_strength: 1.0
     max_episodes: 150
     seed: 0
+    shards: 2
   confirmation: null
-episodes_in_memory: 22
+episodes_in_memory: 14
