@@ -126,7 +126,7 @@ def _run_shard(shard: Shard, settings: SimulateSettings, corridor: Corridor, on_
         run_ids = shard.run_ids(settings.runs)
         success = None if on_success is None else (lambda row, agent: on_success(run_ids[row], agent))
         result = simulate_variant(shard.variant, len(run_ids), corridor, settings.max_episodes,
-                                  shard.seed(settings.seed), on_progress=on_progress, on_success=success, threads=1)
+                                  shard.seed(settings.seed), on_progress=on_progress, on_success=success)
     finally:
         torch.set_num_threads(threads)
     for record in result.runs:

@@ -13,9 +13,6 @@ from drivers.simulated.corridor import Corridor
 from nanofab_cli.agent import Agent, AgentConfig, lattice, variant_config
 from nanofab_cli.simulation.environment import LiftingTask
 
-# Above this many runs, intra-op threads pay off; below it their hand-offs cost more than the tiny ops.
-THREADED_ABOVE_RUNS = 16
-
 # Value-function snapshots of the showcase run (for the report's Fig. 2C) after these episodes.
 SNAPSHOT_EPISODES = (1, 2, 5, 10, 20, 40)
 
@@ -71,21 +68,13 @@ def simulate_variant(
     base_config: AgentConfig | None = None,
     on_progress: Callable[[Progress], None] | None = None,
     on_success: Callable[[int, Agent], None] | None = None,
-    threads: int | None = None,
 ) -> VariantResult:
-    """Advance `runs` agents of one variant together until each succeeds or reaches max_episodes."""
+    """Advance `runs` agents of one variant together until each succeeds or reaches max_episodes.
+
+    It computes on torch's current threads; `simulate` runs it on one (see `job.RUN_SHARDS`), so that
+    the results do not depend on how threaded kernels split their sums.
+    """
     started = time.perf_counter()
-    max_threads = torch.get_num_threads() if threads is None else threads  # respects OMP_NUM_THREADS
-    try:
-        return _simulate(variant, runs, corridor, max_episodes, seed, base_config, on_progress, on_success,
-                         max_threads, started)
-    finally:
-        torch.set_num_threads(max_threads)
-
-
-def _simulate(variant, runs, corridor, max_episodes, seed, base_config, on_progress, on_success, max_threads,
-              started) -> VariantResult:
-    """The body of simulate_variant, with the thread count to use while many runs remain."""
     config = variant_config(variant, base_config)
     agent = Agent(config, runs, seed=seed)
     task = LiftingTask(corridor)
@@ -142,7 +131,6 @@ def _simulate(variant, runs, corridor, max_episodes, seed, base_config, on_progr
             run_ids = run_ids[keep]
         if len(run_ids) == 0:
             break
-        torch.set_num_threads(max_threads if len(run_ids) > THREADED_ABOVE_RUNS else 1)
         agent.train()
         if showcase.run in run_ids.tolist() and episode in SNAPSHOT_EPISODES:
             row = run_ids.tolist().index(showcase.run)

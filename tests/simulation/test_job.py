@@ -40,7 +40,7 @@ def test_results_do_not_depend_on_the_cores_that_computed_them(monkeypatch):
 def test_one_shard_is_the_plain_batched_run_with_the_users_seed():
     settings = job.SimulateSettings(runs=3, seed=2, shards=1, **QUICK)
     corridor = job.build_corridor(settings)
-    direct = simulate_variant("both", 3, Corridor.builtin(2.5), max_episodes=5, seed=2, threads=1)
+    direct = simulate_variant("both", 3, Corridor.builtin(2.5), max_episodes=5, seed=2)
     assert records(job.run(settings, corridor))[0] == [(r.run, r.n, r.episode_lengths, r.ruptures) for r in direct.runs]
 
 
