@@ -1,4 +1,4 @@
-"""The `simulate` job: settings in, one batched simulation per agent variant, results out."""
+"""The `simulate` job: settings in, each agent variant's runs in shards (batched computations), results out."""
 
 from __future__ import annotations
 
@@ -135,8 +135,20 @@ def _run_shard(shard: Shard, settings: SimulateSettings, corridor: Corridor, on_
     return result
 
 
-def _shard_in_worker(shard: Shard, settings: SimulateSettings, corridor: Corridor, queue) -> VariantResult:
-    return _run_shard(shard, settings, corridor, on_progress=lambda p: queue.put((shard.index, p)))
+_UPDATES = None  # in a worker process: the queue its progress goes to
+
+
+def _start_worker(updates) -> None:
+    """A worker ignores Ctrl-C (the parent handles it and stops the workers) and reports to `updates`."""
+    import signal
+
+    global _UPDATES
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    _UPDATES = updates
+
+
+def _shard_in_worker(shard: Shard, settings: SimulateSettings, corridor: Corridor) -> VariantResult:
+    return _run_shard(shard, settings, corridor, on_progress=lambda p: _UPDATES.put((shard.index, p)))
 
 
 class _ProgressOfShards:
@@ -157,23 +169,36 @@ class _ProgressOfShards:
 
 def _run_shards_in_parallel(shards: list[Shard], settings: SimulateSettings, corridor: Corridor,
                             progress: _ProgressOfShards, workers: int) -> list[VariantResult]:
+    """The shards on `workers` processes; Ctrl-C stops them all at once, and nothing is written."""
     import multiprocessing
     import queue as queue_module
-    from concurrent.futures import ProcessPoolExecutor, wait
 
     context = multiprocessing.get_context("spawn")  # no fork of a process that may hold OpenMP threads
-    with context.Manager() as manager, ProcessPoolExecutor(workers, mp_context=context) as pool:
-        updates = manager.Queue()
-        futures = [pool.submit(_shard_in_worker, shard, settings, corridor, updates) for shard in shards]
-        pending = set(futures)
-        while pending:
-            _, pending = wait(pending, timeout=0.2)
-            while True:
-                try:
-                    progress(*updates.get_nowait())
-                except queue_module.Empty:
-                    break
-        return [f.result() for f in futures]
+    updates = context.Queue()
+
+    def report_progress() -> None:
+        while True:
+            try:
+                progress(*updates.get_nowait())
+            except queue_module.Empty:
+                return
+
+    pool = context.Pool(workers, initializer=_start_worker, initargs=(updates,))
+    try:
+        pending = [pool.apply_async(_shard_in_worker, (shard, settings, corridor)) for shard in shards]
+        while not all(result.ready() for result in pending):
+            report_progress()
+            time.sleep(0.2)
+        report_progress()
+        results = [result.get() for result in pending]
+    except BaseException:
+        pool.terminate()
+        raise
+    else:
+        pool.close()
+    finally:
+        pool.join()
+    return results
 
 
 def _merge(variant: str, parts: list[VariantResult]) -> VariantResult:

@@ -87,3 +87,34 @@ def test_all_variants_run_side_by_side_and_each_matches_its_own_run(tmp_path):
     assert variants[0]["runs"] == read_results(alone)["variants"][0]["runs"]
     for line in ("both", "model-based", "rupture-avoidance", "baseline"):
         assert line in result.stdout
+
+
+def test_ctrl_c_stops_every_shard_at_once_with_one_line_and_writes_nothing(tmp_path):
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "r.json"
+    process = subprocess.Popen(
+        [sys.executable, "-m", "nanofab_cli", "simulate", "--runs", "8", "--out", str(out)],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, stdin=subprocess.DEVNULL,
+        start_new_session=True)  # its own process group, as a terminal's Ctrl-C reaches it
+    time.sleep(8)  # the shard workers have started and are computing
+    os.killpg(process.pid, signal.SIGINT)
+    stdout, stderr = process.communicate(timeout=60)
+    assert process.returncode == 130, (process.returncode, stderr)
+    lines = [line for line in stderr.splitlines() if line.strip()]
+    assert lines == ["nanofab: error: aborted"], stderr
+    assert "Traceback" not in stdout + stderr
+    assert not out.exists()
+    deadline = time.monotonic() + 20  # no worker is left running in the group (orphans are reaped late)
+    while time.monotonic() < deadline:
+        try:
+            os.killpg(process.pid, 0)
+        except ProcessLookupError:
+            break
+        time.sleep(0.5)
+    else:
+        pytest.fail("a process of the interrupted simulate is still alive")
