@@ -100,7 +100,9 @@ def test_ctrl_c_stops_every_shard_at_once_with_one_line_and_writes_nothing(tmp_p
     process = subprocess.Popen(
         [sys.executable, "-m", "nanofab_cli", "simulate", "--runs", "8", "--out", str(out)],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, stdin=subprocess.DEVNULL,
-        start_new_session=True)  # its own process group, as a terminal's Ctrl-C reaches it
+        start_new_session=True,  # its own process group, as a terminal's Ctrl-C reaches it
+        # a test run in the background inherits an ignored SIGINT; a terminal's command does not
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     time.sleep(8)  # the shard workers have started and are computing
     os.killpg(process.pid, signal.SIGINT)
     stdout, stderr = process.communicate(timeout=60)
