@@ -288,13 +288,15 @@ def write_generation(folder: Path, memory: TipMemory) -> None:
 
 
 def _terminal_positions(experience: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
-    """Rupture and success positions (Å) of run 0, for a reader of the profile (the agent derives its own)."""
+    """This tip's rupture and success positions (Å) of run 0, for a reader of the profile (the agent derives
+    its own); those inherited from a pretrained memory are not this tip's and are left out."""
     from nanofab_cli.agent import lattice
 
     data, size = experience["data"], experience["size"]
     if data.shape[0] == 0 or data.shape[1] == 0:
         return np.zeros((0, 3)), np.zeros((0, 3))
-    rows = data[0, : int(size[0])]
+    inherited = int(experience["inherited"][0]) if "inherited" in experience else 0
+    rows = data[0, inherited : int(size[0])]
     terminal = rows[:, 8] > 0
     s2 = rows[:, 5:8] * np.asarray(lattice.STEP_ANGSTROM)
     return s2[terminal & (rows[:, 4] < 0)], s2[terminal & (rows[:, 4] > 0)]

@@ -120,3 +120,17 @@ def test_a_second_lock_on_the_same_tip_is_refused(tmp_path):
 def test_invalid_tip_names(name):
     with pytest.raises(ValueError, match="invalid tip name"):
         check_tip_name(name)
+
+
+def test_the_profile_lists_only_this_tips_own_ruptures(tmp_path):
+    import numpy as np
+
+    store = TipStore.for_tip(tmp_path, "D")
+    memory = memory_with_experience()  # 5 transitions, the last a rupture at z = 0.5 Å
+    store.save(memory)
+    with np.load(store.current_generation() / "experience.npz") as npz:
+        assert npz["rupture_positions_angstrom"].tolist() == [[0.0, 0.0, 0.5]]
+    memory.agent_state["experience"]["inherited"] = torch.tensor([5])  # all of it from another tip
+    store.save(memory)
+    with np.load(store.current_generation() / "experience.npz") as npz:
+        assert npz["rupture_positions_angstrom"].shape == (0, 3)
