@@ -16,7 +16,7 @@ from __future__ import annotations
 import torch
 
 from nanofab_cli.agent import lattice
-from nanofab_cli.agent.replay import PACKED_TO_ANGSTROM, KnownPositions, contains_tagged, pack
+from nanofab_cli.agent.replay import PACKED_TO_ANGSTROM, KnownPositions, contains, pack
 
 STEP_REWARD = 0.01
 SUCCESS_REWARD = 1.0
@@ -38,11 +38,11 @@ def model_samples(
         walking = (walk_length > step).nonzero(as_tuple=True)
         here = position[walking]
         proposal = here + lattice.MODEL_WALK_KEY_STEPS[moves[step][walking]]
-        position[walking] = torch.where(contains_tagged(known.rupture_keys, proposal), here, proposal)
+        position[walking] = torch.where(contains(known.ruptures, proposal), here, proposal)
     action = torch.randint(0, lattice.N_ACTIONS, (runs, n), generator=generator)
     successor = position + lattice.ACTION_KEY_STEPS[action]
-    rupture = contains_tagged(known.rupture_keys, successor)
-    success = contains_tagged(known.success_keys, successor) & ~rupture
+    rupture = contains(known.ruptures, successor)
+    success = contains(known.successes, successor) & ~rupture
     reward = torch.full((runs, n), STEP_REWARD)
     reward[success] = SUCCESS_REWARD
     reward[rupture] = RUPTURE_REWARD

@@ -31,26 +31,7 @@ PACKED_TO_ANGSTROM = torch.tensor(
 )
 """Multiplying a packed transition by this turns its lattice indices into Å and leaves a, r, terminal."""
 
-_NONE = torch.iinfo(torch.int64).max
-
-
-def _padded_rows(keys: torch.Tensor, rows: torch.Tensor, runs: int) -> torch.Tensor:
-    """Each run's keys (row-tagged, sorted: so sorted by row first), padded with a key no position has."""
-    count = torch.bincount(rows, minlength=runs)
-    width = max(int(count.max()) if runs else 0, 1)
-    out = torch.full((runs, width), _NONE, dtype=torch.int64)
-    column = torch.arange(len(keys)) - (torch.cumsum(count, 0) - count)[rows]
-    out[rows, column] = lattice.strip_row(keys)
-    return out
-
-
-def contains(sorted_rows: torch.Tensor, query: torch.Tensor) -> torch.Tensor:
-    """For keys (runs, n): True where the key is among that run's sorted keys (runs, m)."""
-    i = torch.searchsorted(sorted_rows, query).clamp_(max=sorted_rows.shape[1] - 1)
-    return sorted_rows.gather(1, i) == query
-
-
-def contains_tagged(sorted_keys: torch.Tensor, query: torch.Tensor) -> torch.Tensor:
+def contains(sorted_keys: torch.Tensor, query: torch.Tensor) -> torch.Tensor:
     """True where a run-tagged key (any shape) is among the sorted run-tagged keys (1-D) of all runs."""
     if sorted_keys.numel() == 0:
         return torch.zeros(query.shape, dtype=torch.bool)
@@ -68,12 +49,8 @@ class KnownPositions(NamedTuple):
     visited_count: torch.Tensor
     """(runs,) how many visited states each run has."""
     ruptures: torch.Tensor
-    """(runs, m) each run's known rupture positions, sorted and padded."""
-    successes: torch.Tensor
-    """(runs, m) each run's known success positions, sorted and padded."""
-    rupture_keys: torch.Tensor
     """All runs' known rupture positions as one sorted 1-D tensor of run-tagged keys."""
-    success_keys: torch.Tensor
+    successes: torch.Tensor
     """All runs' known success positions as one sorted 1-D tensor of run-tagged keys."""
 
 
@@ -188,10 +165,8 @@ class Experience:
             visited=lattice.strip_row(visited),
             visited_offset=offset,
             visited_count=count,
-            ruptures=_padded_rows(ruptures, lattice.split_key(ruptures)[0], self.runs),
-            successes=_padded_rows(successes, lattice.split_key(successes)[0], self.runs),
-            rupture_keys=ruptures,
-            success_keys=successes,
+            ruptures=ruptures,
+            successes=successes,
         )
 
 

@@ -1,7 +1,7 @@
 import torch
 
 from nanofab_cli.agent import lattice
-from nanofab_cli.agent.replay import Experience, contains, contains_tagged
+from nanofab_cli.agent.replay import Experience, contains
 
 
 def add(experience, s, a, r, s2, terminal):
@@ -66,10 +66,11 @@ def test_known_positions_separate_ruptures_successes_and_visited_states():
     step([[1, 0, 1], [0, 0, 1]], [[1, 0, 2], [0, 0, 2]], [-1.0, 1.0], [True, True])
     known = experience.known_positions()
     assert known.visited_count.tolist() == [2, 2]
-    rupture_key = lattice.key(torch.tensor([1, 0, 2]))
-    assert contains(known.ruptures, rupture_key.repeat(2, 1)).squeeze(1).tolist() == [True, False]
-    success_key = lattice.key(torch.tensor([0, 0, 2]))
-    assert contains(known.successes, success_key.repeat(2, 1)).squeeze(1).tolist() == [False, True]
+    both_runs = torch.arange(2)
+    rupture_keys = lattice.key(torch.tensor([[1, 0, 2], [1, 0, 2]]), both_runs)
+    assert contains(known.ruptures, rupture_keys).tolist() == [True, False]
+    success_keys = lattice.key(torch.tensor([[0, 0, 2], [0, 0, 2]]), both_runs)
+    assert contains(known.successes, success_keys).tolist() == [False, True]
 
 
 def test_state_dict_round_trip_is_exact():
@@ -87,9 +88,9 @@ def test_tagged_membership_matches_the_per_run_rows():
     tagged = torch.sort(lattice.with_row(keys, rows).flatten()).values
     query = torch.tensor([[9, 5, 12, 40], [9, 5, 12, 40]])
     expected = [[True, False, True, False], [True, True, False, True]]
-    assert contains_tagged(tagged, lattice.with_row(query, torch.arange(2).unsqueeze(1))).tolist() == expected
-    assert not contains_tagged(torch.empty(0, dtype=torch.long), query).any()
-    assert experience.known_positions().rupture_keys.numel() == 0
+    assert contains(tagged, lattice.with_row(query, torch.arange(2).unsqueeze(1))).tolist() == expected
+    assert not contains(torch.empty(0, dtype=torch.long), query).any()
+    assert experience.known_positions().ruptures.numel() == 0
 
 
 def test_ruptures_inherited_from_another_tip_are_not_known_to_the_model():
@@ -103,7 +104,8 @@ def test_ruptures_inherited_from_another_tip_are_not_known_to_the_model():
     step([0, 0, 0], [1, 0, 1], 0.01, False)
     step([1, 0, 1], [1, 0, 2], -1.0, True)  # this tip's rupture
     known = experience.known_positions()
-    theirs, ours = lattice.key(torch.tensor([[[0, 0, 2]]])), lattice.key(torch.tensor([[[1, 0, 2]]]))
+    run0 = torch.zeros(1)
+    theirs, ours = lattice.key(torch.tensor([[0, 0, 2]]), run0), lattice.key(torch.tensor([[1, 0, 2]]), run0)
     assert not contains(known.ruptures, theirs).any() and contains(known.ruptures, ours).all()
     assert known.visited_count.tolist() == [3]  # (0,0,0), (0,0,1), (1,0,1): inherited states still start samples
     again = Experience.from_state_dict(experience.state_dict())
