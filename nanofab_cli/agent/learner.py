@@ -13,7 +13,7 @@ import torch
 
 from nanofab_cli.agent import dyna, lattice, network
 from nanofab_cli.agent.config import AgentConfig
-from nanofab_cli.agent.replay import Batch, Experience, unpack
+from nanofab_cli.agent.replay import Batch, Experience, network_units, unpack
 from nanofab_cli.agent.targets import boltzmann, expected_sarsa_target
 
 
@@ -40,7 +40,7 @@ class Agent:
     def q_values(self, positions_angstrom: torch.Tensor, params: torch.Tensor | None = None) -> torch.Tensor:
         """Q (runs, n, 5) of the live network at positions (runs, n, 3) in Å."""
         x = positions_angstrom * self.config.input_scale_per_angstrom
-        return network.forward(network.views(self.params if params is None else params), x)[0]
+        return network.forward(network.layers(self.params if params is None else params), x)[0]
 
     def value(self, positions_angstrom: torch.Tensor) -> torch.Tensor:
         """The state value V(s) = sum_a pi(s, a; T_act) Q(s, a), (runs, n)."""
@@ -65,40 +65,12 @@ class Agent:
 
     # -- training -----------------------------------------------------------------------------------
 
-    def training_step(
-        self, batch: Batch, live: dict | None = None, target: dict | None = None, shared_step: int | None = None
-    ) -> torch.Tensor:
-        """One Expected-SARSA gradient step on `batch` (runs, B, ...) for every run; returns the TD errors.
-
-        `live` and `target` are the layer views of the two networks, when the caller already has them;
-        `shared_step` is the training-step count of every run, when they all share it (as in `train`).
-        """
-        cfg = self.config
-        live = network.views(self.params) if live is None else live
-        target = network.views(self.target_params) if target is None else target
-        b = batch.s.shape[1]
-        scale = cfg.input_scale_per_angstrom
-        s, s2 = (batch.s, batch.s2) if scale == 1.0 else (batch.s * scale, batch.s2 * scale)
-        q_live, acts = network.forward(live, torch.cat([s, s2], dim=1))
-        q_now, q_live_next = q_live[:, :b], q_live[:, b:]
-        q_target_next, _ = network.forward(target, s2)
-        y = expected_sarsa_target(batch.r, batch.terminal, q_live_next, q_target_next, cfg.gamma, cfg.T_train)
-        action = batch.a.unsqueeze(-1)
-        td_error = q_now.gather(2, action).squeeze(-1) - y
-        # d/dQ of mean((Q(s,a) - target)^2): the target is held fixed (semi-gradient).
-        grad_q = torch.zeros_like(q_now).scatter_(2, action, (2.0 / b) * td_error.unsqueeze(-1))
-        acts_now = network.Activations(acts.x[:, :b], acts.h1[:, :b], acts.h2[:, :b])
-        grad = network.backward(live, acts_now, grad_q)
-        self.optimizer.step(self.params, grad, self.adam_state, None if shared_step is None else shared_step + 1)
-        self.train_steps += 1
-        if shared_step is not None:
-            if (shared_step + 1) % cfg.target_update_period == 0:
-                self.target_params.copy_(self.params)
-            return td_error
-        copy = self.train_steps % cfg.target_update_period == 0
-        if bool(copy.any()):
-            self.target_params[copy] = self.params[copy]
-        return td_error
+    @torch.inference_mode()
+    def training_step(self, batch: Batch) -> torch.Tensor:
+        """One Expected-SARSA gradient step on `batch` (runs, B, ...) in Å for every run; returns the TD errors."""
+        scale = self.config.input_scale_per_angstrom
+        with _Training(self) as training:
+            return training.step(batch.s * scale, batch.a, batch.r, batch.s2 * scale, batch.terminal)
 
     @torch.inference_mode()
     def train(self) -> int:
@@ -109,28 +81,24 @@ class Agent:
         steps = cfg.train_steps_after(int(self.episodes.max()))
         n_model, n_replay = cfg.model_per_batch, cfg.replay_per_batch
         known = self.experience.known_positions() if n_model else None
-        live, target = network.views(self.params), network.views(self.target_params)
-        shared = self._shared_step_count()
-        done = 0
-        while done < steps:
-            chunk = min(cfg.target_update_period, steps - done)
-            model = dyna.model_batches(known, chunk, n_model, cfg.dyna_max_walk, self.generator) if known else None
-            for i in range(chunk):
-                index, real = self.experience.sample(n_replay, self.generator)
-                packed = torch.cat([real, model[i]], dim=1) if model is not None else real
-                td_error = self.training_step(unpack(packed), live, target, shared)
-                if shared is not None:
-                    shared += 1
-                self.experience.update_priorities(
-                    index, td_error[:, :n_replay], cfg.priority_exponent, cfg.priority_epsilon
-                )
-            done += chunk
+        to_network = network_units(cfg.input_scale_per_angstrom)
+        replay = self.experience.sampler(n_replay, self.generator, to_network)
+        with _Training(self) as training:
+            done = 0
+            while done < steps:
+                chunk = min(cfg.target_update_period, steps - done)
+                if known is not None:
+                    model = dyna.model_batches(known, chunk, n_model, cfg.dyna_max_walk, self.generator)
+                    model.mul_(to_network)
+                for i in range(chunk):
+                    index, real = replay.draw()
+                    batch = unpack(torch.cat([real, model[i]], dim=1) if known is not None else real)
+                    td_error = training.step(*batch)
+                    self.experience.update_priorities(
+                        index, td_error[:, :n_replay], cfg.priority_exponent, cfg.priority_epsilon
+                    )
+                done += chunk
         return steps
-
-    def _shared_step_count(self) -> int | None:
-        """The training-step count of every run (Adam's too) if they all share one, else None."""
-        counts = torch.cat([self.train_steps.double(), self.adam_state["step"].double()])
-        return int(counts[0]) if bool((counts == counts[0]).all()) else None
 
     # -- batch membership and persistence -----------------------------------------------------------
 
@@ -174,3 +142,50 @@ class Agent:
         self.episodes = state["episodes"].clone()
         self.train_steps = state["train_steps"].clone()
         self.generator.set_state(state["generator"])
+
+
+class _Training:
+    """The gradient steps of one training session (after an episode), with what stays fixed prepared once.
+
+    The runs of a batch train together, so they share their step count; the layer views, the gradient
+    buffer and Adam's step are set up on entry, and the per-run step counts are advanced on exit.
+    """
+
+    def __init__(self, agent: Agent):
+        counts = torch.cat([agent.train_steps.double(), agent.adam_state["step"].double()])
+        if not bool((counts == counts[0]).all()):
+            raise ValueError("all runs of one batch must share their training-step count to train together")
+        self.agent = agent
+        self.start = int(counts[0]) if len(counts) else 0
+        self.steps = 0
+        self.live, self.target = network.layers(agent.params), network.layers(agent.target_params)
+        self.grad = torch.empty_like(agent.params)
+        self.adam_step = torch.tensor(float(self.start))
+
+    def __enter__(self) -> "_Training":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.agent.train_steps += self.steps
+        self.agent.adam_state["step"] += self.steps
+
+    def step(self, s, a, r, s2, terminal) -> torch.Tensor:
+        """One step on samples (runs, B, ...) with positions in network units; returns the TD errors."""
+        agent, cfg = self.agent, self.agent.config
+        b = s.shape[1]
+        x = torch.cat([s, s2], dim=1)
+        q_live, acts = network.forward(self.live, x)
+        q_now, q_live_next = q_live[:, :b], q_live[:, b:]
+        q_target_next, _ = network.forward(self.target, x[:, b:])
+        y = expected_sarsa_target(r, terminal, q_live_next, q_target_next, cfg.gamma, cfg.T_train)
+        action = a.unsqueeze(-1)
+        td_error = q_now.gather(2, action).squeeze(-1) - y
+        # d/dQ of mean((Q(s,a) - target)^2): the target is held fixed (semi-gradient).
+        grad_q = torch.zeros_like(q_now).scatter_(2, action, (2.0 / b) * td_error.unsqueeze(-1))
+        network.backward(self.live, acts.first(b), grad_q, out=self.grad)
+        self.adam_step += 1
+        agent.optimizer.step(agent.params, self.grad, agent.adam_state, self.adam_step)
+        self.steps += 1
+        if (self.start + self.steps) % cfg.target_update_period == 0:
+            agent.target_params.copy_(agent.params)
+        return td_error

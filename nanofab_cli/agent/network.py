@@ -76,6 +76,33 @@ def views(flat: torch.Tensor) -> dict[str, torch.Tensor]:
     return {name: flat[:, a:b].view(runs, *shape) for name, (a, b, shape) in OFFSETS.items()}
 
 
+class Layers(NamedTuple):
+    """The layers of (runs, N_PARAMS) parameters as views shaped for the batched products.
+
+    They share the flat tensor's storage, so they stay valid while it is updated in place: prepared
+    once, they serve every training step after an episode. Biases are (runs, 1, width); W2_t and W3_t
+    are the transposed weights that the backward pass multiplies by.
+    """
+
+    W1: torch.Tensor
+    b1: torch.Tensor
+    W2: torch.Tensor
+    b2: torch.Tensor
+    W3: torch.Tensor
+    b3: torch.Tensor
+    W2_t: torch.Tensor
+    W3_t: torch.Tensor
+
+
+def layers(flat: torch.Tensor) -> Layers:
+    """The `Layers` views of (runs, N_PARAMS) parameters (or of their gradient)."""
+    v = views(flat)
+    return Layers(
+        W1=v["W1"], b1=v["b1"].unsqueeze(1), W2=v["W2"], b2=v["b2"].unsqueeze(1), W3=v["W3"],
+        b3=v["b3"].unsqueeze(1), W2_t=v["W2"].transpose(1, 2), W3_t=v["W3"].transpose(1, 2),
+    )
+
+
 def init_params(runs: int, generator: torch.Generator) -> torch.Tensor:
     """Fresh parameters, drawn as torch.nn.Linear draws them: U(-1/sqrt(fan_in), 1/sqrt(fan_in))."""
     flat = torch.empty(runs, N_PARAMS)
@@ -91,39 +118,55 @@ class Activations(NamedTuple):
     h1: torch.Tensor
     h2: torch.Tensor
 
+    def first(self, n: int) -> "Activations":
+        """The activations of the first n inputs of each run."""
+        return Activations(self.x[:, :n], self.h1[:, :n], self.h2[:, :n])
 
-def forward(p: dict[str, torch.Tensor], x: torch.Tensor) -> tuple[torch.Tensor, Activations]:
-    """Q-values (runs, batch, 5) for inputs x (runs, batch, 3) and layers p (`views`), and what backward needs."""
-    h1 = torch.baddbmm(p["b1"].unsqueeze(1), x, p["W1"]).tanh_()
-    h2 = torch.baddbmm(p["b2"].unsqueeze(1), h1, p["W2"]).tanh_()
-    out = torch.baddbmm(p["b3"].unsqueeze(1), h2, p["W3"])
+
+def forward(p: Layers, x: torch.Tensor) -> tuple[torch.Tensor, Activations]:
+    """Q-values (runs, batch, 5) for inputs x (runs, batch, 3) and layers p, and what backward needs."""
+    h1 = torch.baddbmm(p.b1, x, p.W1).tanh_()
+    h2 = torch.baddbmm(p.b2, h1, p.W2).tanh_()
+    out = torch.baddbmm(p.b3, h2, p.W3)
     return torch.matmul(out, _COMBINE), Activations(x, h1, h2)
 
 
-def backward(p: dict[str, torch.Tensor], acts: Activations, grad_q: torch.Tensor) -> torch.Tensor:
-    """Gradient (runs, N_PARAMS) of a loss whose gradient with respect to Q is grad_q (runs, batch, 5)."""
+def backward(p: Layers, acts: Activations, grad_q: torch.Tensor, out: torch.Tensor) -> torch.Tensor:
+    """The gradient (runs, N_PARAMS), written into `out`, of a loss whose gradient with respect to Q
+    is grad_q (runs, batch, 5)."""
     grad_out = torch.matmul(grad_q, _COMBINE_T)
     grad_w3 = torch.bmm(acts.h2.transpose(1, 2), grad_out).mul_(_MASK)
-    grad_h2 = torch.bmm(grad_out, p["W3"].transpose(1, 2)).mul_(1.0 - acts.h2 * acts.h2)
+    grad_h2 = torch.bmm(grad_out, p.W3_t).mul_(_tanh_derivative(acts.h2))
     grad_w2 = torch.bmm(acts.h1.transpose(1, 2), grad_h2)
-    grad_h1 = torch.bmm(grad_h2, p["W2"].transpose(1, 2)).mul_(1.0 - acts.h1 * acts.h1)
+    grad_h1 = torch.bmm(grad_h2, p.W2_t).mul_(_tanh_derivative(acts.h1))
     grad_w1 = torch.bmm(acts.x.transpose(1, 2), grad_h1)
     runs = grad_q.shape[0]
+    # bmm writes slowly into strided views of `out`, so the pieces are gathered by one cat.
     return torch.cat(
         [
-            grad_w1.reshape(runs, -1),
+            grad_w1.view(runs, -1),
             grad_h1.sum(dim=1),
-            grad_w2.reshape(runs, -1),
+            grad_w2.view(runs, -1),
             grad_h2.sum(dim=1),
-            grad_w3.reshape(runs, -1),
+            grad_w3.view(runs, -1),
             grad_out.sum(dim=1),
         ],
         dim=1,
+        out=out,
     )
 
 
+def _tanh_derivative(h: torch.Tensor) -> torch.Tensor:
+    """1 - h^2, the derivative of tanh where it took the value h."""
+    return 1.0 - h * h
+
+
 class Adam:
-    """torch.optim.Adam's update (default betas and eps) applied row by row to flat parameters."""
+    """torch.optim.Adam's update (default betas and eps) of flat parameters whose rows share a step count.
+
+    The rows are the runs of one batch, which always train together: the bias corrections of every
+    row are those of the shared step count.
+    """
 
     def __init__(self, learning_rate: float, beta1: float = 0.9, beta2: float = 0.999, eps: float = 1e-8):
         self.learning_rate, self.beta1, self.beta2, self.eps = learning_rate, beta1, beta2, eps
@@ -136,24 +179,15 @@ class Adam:
             "step": torch.zeros(runs),
         }
 
-    def step(
-        self, flat: torch.Tensor, grad: torch.Tensor, state: dict[str, torch.Tensor], shared_step: int | None = None
-    ) -> None:
-        """Update `flat` and `state` in place. `shared_step`: every run's new step count, when they share it."""
-        state["step"] += 1
+    def step(self, flat: torch.Tensor, grad: torch.Tensor, state: dict[str, torch.Tensor], step: torch.Tensor) -> None:
+        """Update `flat` and the moments in `state` in place; `step` is the new shared step count (a 0-d tensor).
+
+        The caller counts the steps (`state["step"]` per row, `step` here), so that a training session
+        of many steps touches the per-row counts once."""
+        t = float(step)
         state["exp_avg"].mul_(self.beta1).add_(grad, alpha=1 - self.beta1)
         state["exp_avg_sq"].mul_(self.beta2).addcmul_(grad, grad, value=1 - self.beta2)
-        steps = state["step"]
-        if shared_step is not None:
-            # Runs trained together share their step count: the bias corrections are plain numbers.
-            t = float(shared_step)
-            bias_correction1 = 1 - self.beta1**t
-            bias_correction2_sqrt = (1 - self.beta2**t) ** 0.5
-            denom = state["exp_avg_sq"].sqrt().div_(bias_correction2_sqrt).add_(self.eps)
-            flat.addcdiv_(state["exp_avg"], denom, value=-self.learning_rate / bias_correction1)
-            return
-        step = steps.unsqueeze(1)
-        bias_correction1 = 1 - self.beta1**step
-        bias_correction2_sqrt = (1 - self.beta2**step).sqrt_()
-        denom = (state["exp_avg_sq"].sqrt() / bias_correction2_sqrt).add_(self.eps)
-        flat.addcdiv_(state["exp_avg"], denom * (bias_correction1 / self.learning_rate), value=-1.0)
+        bias_correction1 = 1 - self.beta1**t
+        bias_correction2_sqrt = (1 - self.beta2**t) ** 0.5
+        denom = state["exp_avg_sq"].sqrt().div_(bias_correction2_sqrt).add_(self.eps)
+        flat.addcdiv_(state["exp_avg"], denom, value=-self.learning_rate / bias_correction1)

@@ -31,6 +31,14 @@ PACKED_TO_ANGSTROM = torch.tensor(
 )
 """Multiplying a packed transition by this turns its lattice indices into Å and leaves a, r, terminal."""
 
+
+def network_units(input_scale_per_angstrom: float) -> torch.Tensor:
+    """Multiplying a packed transition in Å by this gives the positions the network sees (see AgentConfig)."""
+    scale = torch.ones(_WIDTH)
+    scale[_S] = scale[_S2] = input_scale_per_angstrom
+    return scale
+
+
 def contains(sorted_keys: torch.Tensor, query: torch.Tensor) -> torch.Tensor:
     """True where a run-tagged key (any shape) is among the sorted run-tagged keys (1-D) of all runs."""
     if sorted_keys.numel() == 0:
@@ -129,13 +137,16 @@ class Experience:
 
     def sample(self, n: int, generator: torch.Generator) -> tuple[torch.Tensor, torch.Tensor]:
         """n transitions per run drawn with probability proportional to priority: indices, packed rows in Å."""
-        used = int(self.size.max())
-        cumulative = self.priority[:, :used].cumsum(dim=1)
-        u = torch.rand(self.runs, n, generator=generator) * cumulative[:, -1:]
-        index = torch.searchsorted(cumulative, u, right=True)
-        index = torch.minimum(index, (self.size - 1).clamp(min=0).unsqueeze(1))
-        rows = self.data[:, :used].gather(1, index.unsqueeze(-1).expand(-1, -1, _WIDTH))
-        return index, rows.mul_(PACKED_TO_ANGSTROM)
+        return self.sampler(n, generator).draw()
+
+    def sampler(
+        self, n: int, generator: torch.Generator, to_network: torch.Tensor | None = None
+    ) -> "PrioritizedSampler":
+        """A sampler of n transitions per run for a training session: rows in Å, times `to_network` if given.
+
+        The experience must not grow while it is used (no new transitions arrive during training);
+        the priorities may change, and every draw sees them as they are."""
+        return PrioritizedSampler(self, n, generator, to_network)
 
     def update_priorities(self, index: torch.Tensor, td_error: torch.Tensor, exponent: float, epsilon: float) -> None:
         priority = td_error.abs().add_(epsilon)
@@ -168,6 +179,28 @@ class Experience:
             ruptures=ruptures,
             successes=successes,
         )
+
+
+class PrioritizedSampler:
+    """`Experience.sample`, with what stays fixed while the network trains prepared once."""
+
+    def __init__(
+        self, experience: Experience, n: int, generator: torch.Generator, to_network: torch.Tensor | None = None
+    ):
+        used = int(experience.size.max())
+        self.n, self.generator = n, generator
+        self.priority = experience.priority[:, :used]
+        self.rows = experience.data[:, :used].mul(PACKED_TO_ANGSTROM)
+        if to_network is not None:
+            self.rows.mul_(to_network)
+        self.last = (experience.size - 1).clamp(min=0).unsqueeze(1)
+
+    def draw(self) -> tuple[torch.Tensor, torch.Tensor]:
+        """n transitions per run drawn with probability proportional to priority: indices, packed rows."""
+        cumulative = self.priority.cumsum(dim=1)
+        u = torch.rand(self.priority.shape[0], self.n, generator=self.generator).mul_(cumulative[:, -1:])
+        index = torch.minimum(torch.searchsorted(cumulative, u, right=True), self.last)
+        return index, self.rows.gather(1, index.unsqueeze(-1).expand(-1, -1, _WIDTH))
 
 
 def unpack(packed_angstrom: torch.Tensor) -> Batch:

@@ -60,7 +60,7 @@ def state_values(params: np.ndarray, positions_angstrom: np.ndarray) -> np.ndarr
     flat = torch.from_numpy(params)
     x = torch.from_numpy(np.asarray(positions_angstrom, dtype=np.float32)) * config.input_scale_per_angstrom
     with torch.no_grad():
-        q, _ = network.forward(network.views(flat), x.unsqueeze(0).expand(len(flat), -1, -1).contiguous())
+        q, _ = network.forward(network.layers(flat), x.unsqueeze(0).expand(len(flat), -1, -1).contiguous())
         v = (boltzmann(q, config.T_act) * q).sum(dim=-1)
     return v.numpy().astype(float)
 

@@ -1,5 +1,6 @@
 """The batched, hand-differentiated network must give every run exactly its own autograd update."""
 
+import pytest
 import torch
 from torch import nn
 
@@ -53,7 +54,7 @@ def test_forward_matches_reference_module():
     g = torch.Generator().manual_seed(1)
     flat = network.init_params(3, g)
     x = torch.randn(3, 7, 3, generator=g)
-    q, _ = network.forward(network.views(flat), x)
+    q, _ = network.forward(network.layers(flat), x)
     for run in range(3):
         assert torch.allclose(q[run], ReferenceDueling(flat[run])(x[run]), atol=1e-6)
 
@@ -109,14 +110,8 @@ def test_target_network_copies_the_live_one_every_period():
     assert torch.equal(agent.params, agent.target_params)
 
 
-def test_the_shared_step_fast_path_updates_exactly_like_the_general_one():
-    config = AgentConfig(target_update_period=2)
-    general, shared = Agent(config, 3, seed=4), Agent(config, 3, seed=4)
-    g = torch.Generator().manual_seed(9)
-    for step in range(5):
-        batch = random_batch(3, 30, g)
-        general.training_step(batch)
-        shared.training_step(batch, shared_step=step)
-    assert torch.allclose(general.params, shared.params, atol=1e-7)
-    assert torch.equal(general.target_params == general.params, shared.target_params == shared.params)
-    assert torch.equal(general.train_steps, shared.train_steps)
+def test_runs_that_do_not_share_their_step_count_refuse_to_train_together():
+    agent = Agent(AgentConfig(), 2, seed=0)
+    agent.train_steps[1] += 1
+    with pytest.raises(ValueError, match="share their training-step count"):
+        agent.training_step(random_batch(2, 30, torch.Generator().manual_seed(0)))
