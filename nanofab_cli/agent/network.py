@@ -164,8 +164,9 @@ def _tanh_derivative(h: torch.Tensor) -> torch.Tensor:
 class Adam:
     """torch.optim.Adam's update (default betas and eps) of flat parameters whose rows share a step count.
 
-    The rows are the runs of one batch, which always train together: the bias corrections of every
-    row are those of the shared step count.
+    The rows are the runs of one batch, which always train together, so one fused kernel (the one
+    behind `torch.optim.Adam(fused=True)`) updates them all: the bias corrections of every row are
+    those of the shared step count.
     """
 
     def __init__(self, learning_rate: float, beta1: float = 0.9, beta2: float = 0.999, eps: float = 1e-8):
@@ -182,12 +183,10 @@ class Adam:
     def step(self, flat: torch.Tensor, grad: torch.Tensor, state: dict[str, torch.Tensor], step: torch.Tensor) -> None:
         """Update `flat` and the moments in `state` in place; `step` is the new shared step count (a 0-d tensor).
 
-        The caller counts the steps (`state["step"]` per row, `step` here), so that a training session
-        of many steps touches the per-row counts once."""
-        t = float(step)
-        state["exp_avg"].mul_(self.beta1).add_(grad, alpha=1 - self.beta1)
-        state["exp_avg_sq"].mul_(self.beta2).addcmul_(grad, grad, value=1 - self.beta2)
-        bias_correction1 = 1 - self.beta1**t
-        bias_correction2_sqrt = (1 - self.beta2**t) ** 0.5
-        denom = state["exp_avg_sq"].sqrt().div_(bias_correction2_sqrt).add_(self.eps)
-        flat.addcdiv_(state["exp_avg"], denom, value=-self.learning_rate / bias_correction1)
+        The caller counts the steps (`state["step"]` per row, `step` for the kernel), so that a run of
+        many steps touches the per-row counts once."""
+        torch._fused_adam_(
+            [flat], [grad], [state["exp_avg"]], [state["exp_avg_sq"]], [], [step],
+            lr=self.learning_rate, beta1=self.beta1, beta2=self.beta2, weight_decay=0.0, eps=self.eps,
+            amsgrad=False, maximize=False,
+        )
