@@ -47,8 +47,7 @@ def model_samples(
     reward[success] = SUCCESS_REWARD
     reward[rupture] = RUPTURE_REWARD
     _, s = lattice.split_key(position)
-    _, s2 = lattice.split_key(successor)
-    return s, action, reward, s2, rupture | success
+    return s, action, reward, s + lattice.ACTION_STEPS[action], rupture | success
 
 
 def model_batches(known: KnownPositions, steps: int, per_step: int, max_walk: int, generator: torch.Generator) -> torch.Tensor:

@@ -160,6 +160,7 @@ class _Training:
         self.steps = 0
         self.live, self.target = network.layers(agent.params), network.layers(agent.target_params)
         self.grad = torch.empty_like(agent.params)
+        self.grad_layers = network.layers(self.grad)
         self.adam_step = torch.tensor(float(self.start))
 
     def __enter__(self) -> "_Training":
@@ -182,7 +183,7 @@ class _Training:
         td_error = q_now.gather(2, action).squeeze(-1) - y
         # d/dQ of mean((Q(s,a) - target)^2): the target is held fixed (semi-gradient).
         grad_q = torch.zeros_like(q_now).scatter_(2, action, (2.0 / b) * td_error.unsqueeze(-1))
-        network.backward(self.live, acts.first(b), grad_q, out=self.grad)
+        network.backward(self.live, acts.first(b), grad_q, self.grad, self.grad_layers)
         self.adam_step += 1
         agent.optimizer.step(agent.params, self.grad, agent.adam_state, self.adam_step)
         self.steps += 1

@@ -131,17 +131,26 @@ def forward(p: Layers, x: torch.Tensor) -> tuple[torch.Tensor, Activations]:
     return torch.matmul(out, _COMBINE), Activations(x, h1, h2)
 
 
-def backward(p: Layers, acts: Activations, grad_q: torch.Tensor, out: torch.Tensor) -> torch.Tensor:
+def backward(
+    p: Layers, acts: Activations, grad_q: torch.Tensor, out: torch.Tensor, out_layers: Layers | None = None
+) -> torch.Tensor:
     """The gradient (runs, N_PARAMS), written into `out`, of a loss whose gradient with respect to Q
-    is grad_q (runs, batch, 5)."""
-    grad_out = torch.matmul(grad_q, _COMBINE_T)
-    grad_w3 = torch.bmm(acts.h2.transpose(1, 2), grad_out).mul_(_MASK)
-    grad_h2 = torch.bmm(grad_out, p.W3_t).mul_(_tanh_derivative(acts.h2))
-    grad_w2 = torch.bmm(acts.h1.transpose(1, 2), grad_h2)
-    grad_h1 = torch.bmm(grad_h2, p.W2_t).mul_(_tanh_derivative(acts.h1))
-    grad_w1 = torch.bmm(acts.x.transpose(1, 2), grad_h1)
+    is grad_q (runs, batch, 5). `out_layers`: the `layers` of `out`, if the caller keeps them."""
     runs = grad_q.shape[0]
-    # bmm writes slowly into strided views of `out`, so the pieces are gathered by one cat.
+    # Small batches are bound by the number of operations, so the products write straight into the
+    # views of `out`; for many runs bmm is slow into such strided views, and one cat gathers the pieces.
+    into = out_layers if runs <= _DIRECT_GRADIENT_RUNS else None
+    grad_out = torch.matmul(grad_q, _COMBINE_T)
+    grad_w3 = torch.bmm(acts.h2.transpose(1, 2), grad_out, out=into and into.W3).mul_(_MASK)
+    grad_h2 = torch.bmm(grad_out, p.W3_t).mul_(_tanh_derivative(acts.h2))
+    grad_w2 = torch.bmm(acts.h1.transpose(1, 2), grad_h2, out=into and into.W2)
+    grad_h1 = torch.bmm(grad_h2, p.W2_t).mul_(_tanh_derivative(acts.h1))
+    grad_w1 = torch.bmm(acts.x.transpose(1, 2), grad_h1, out=into and into.W1)
+    if into is not None:
+        torch.sum(grad_h1, dim=1, keepdim=True, out=into.b1)
+        torch.sum(grad_h2, dim=1, keepdim=True, out=into.b2)
+        torch.sum(grad_out, dim=1, keepdim=True, out=into.b3)
+        return out
     return torch.cat(
         [
             grad_w1.view(runs, -1),
@@ -154,6 +163,10 @@ def backward(p: Layers, acts: Activations, grad_q: torch.Tensor, out: torch.Tens
         dim=1,
         out=out,
     )
+
+
+_DIRECT_GRADIENT_RUNS = 8
+"""Up to this many runs, `backward` writes each layer's gradient straight into its view (measured)."""
 
 
 def _tanh_derivative(h: torch.Tensor) -> torch.Tensor:

@@ -216,7 +216,10 @@ def unpack(packed_angstrom: torch.Tensor) -> Batch:
 
 def pack(s, a, r, s2, terminal) -> torch.Tensor:
     """Transitions (lattice indices) as one float tensor (..., 9)."""
-    return torch.cat(
-        [s.float(), a.float().unsqueeze(-1), r.float().unsqueeze(-1), s2.float(), terminal.float().unsqueeze(-1)],
-        dim=-1,
-    )
+    packed = torch.empty(*a.shape, _WIDTH)
+    packed[..., _S] = s
+    packed[..., _A] = a
+    packed[..., _R] = r
+    packed[..., _S2] = s2
+    packed[..., _TERMINAL] = terminal
+    return packed
