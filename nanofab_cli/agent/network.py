@@ -171,7 +171,7 @@ _DIRECT_GRADIENT_RUNS = 8
 
 def _tanh_derivative(h: torch.Tensor) -> torch.Tensor:
     """1 - h^2, the derivative of tanh where it took the value h."""
-    return 1.0 - h * h
+    return torch.rsub(h * h, 1.0)  # as `1.0 - h * h`, without Tensor.__rsub__'s Python wrapper
 
 
 class Adam:
