@@ -7,8 +7,8 @@ at a known success position and +0.01 otherwise.
 
 The model depends only on the experience, which is fixed while the network trains, so the samples of
 many training steps are drawn in one vectorised call. Positions are walked as run-tagged lattice keys:
-a step adds a constant to a key, and membership is one sorted search over all runs' keys, done only
-for the samples still walking.
+a step adds a constant to a key, and membership is asked of a `KeySet` of all runs' keys, only for the
+samples still walking.
 """
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ from __future__ import annotations
 import torch
 
 from nanofab_cli.agent import lattice
-from nanofab_cli.agent.replay import PACKED_TO_ANGSTROM, KnownPositions, contains, pack
+from nanofab_cli.agent.replay import PACKED_TO_ANGSTROM, KnownPositions, pack
 
 STEP_REWARD = 0.01
 SUCCESS_REWARD = 1.0
@@ -38,11 +38,11 @@ def model_samples(
         walking = (walk_length > step).nonzero(as_tuple=True)
         here = position[walking]
         proposal = here + lattice.MODEL_WALK_KEY_STEPS[moves[step][walking]]
-        position[walking] = torch.where(contains(known.ruptures, proposal), here, proposal)
+        position[walking] = torch.where(known.ruptures.contains(proposal), here, proposal)
     action = torch.randint(0, lattice.N_ACTIONS, (runs, n), generator=generator)
     successor = position + lattice.ACTION_KEY_STEPS[action]
-    rupture = contains(known.ruptures, successor)
-    success = contains(known.successes, successor) & ~rupture
+    rupture = known.ruptures.contains(successor)
+    success = known.successes.contains(successor) & ~rupture
     reward = torch.full((runs, n), STEP_REWARD)
     reward[success] = SUCCESS_REWARD
     reward[rupture] = RUPTURE_REWARD

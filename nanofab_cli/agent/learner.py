@@ -13,7 +13,7 @@ import torch
 
 from nanofab_cli.agent import dyna, lattice, network
 from nanofab_cli.agent.config import AgentConfig
-from nanofab_cli.agent.replay import Batch, Experience, network_units, unpack
+from nanofab_cli.agent.replay import Batch, Experience, columns, network_units
 from nanofab_cli.agent.targets import boltzmann, expected_sarsa_target
 
 
@@ -69,8 +69,9 @@ class Agent:
     def training_step(self, batch: Batch) -> torch.Tensor:
         """One Expected-SARSA gradient step on `batch` (runs, B, ...) in Å for every run; returns the TD errors."""
         scale = self.config.input_scale_per_angstrom
+        a, r, terminal = (t.unsqueeze(-1) for t in (batch.a, batch.r, batch.terminal))
         with _Training(self) as training:
-            return training.step(batch.s * scale, batch.a, batch.r, batch.s2 * scale, batch.terminal)
+            return training.step(batch.s * scale, a, r, batch.s2 * scale, terminal).squeeze(-1)
 
     @torch.inference_mode()
     def train(self) -> int:
@@ -92,10 +93,10 @@ class Agent:
                     model.mul_(to_network)
                 for i in range(chunk):
                     index, real = replay.draw()
-                    batch = unpack(torch.cat([real, model[i]], dim=1) if known is not None else real)
+                    batch = columns(torch.cat([real, model[i]], dim=1) if known is not None else real)
                     td_error = training.step(*batch)
                     self.experience.update_priorities(
-                        index, td_error[:, :n_replay], cfg.priority_exponent, cfg.priority_epsilon
+                        index, td_error[:, :n_replay, 0], cfg.priority_exponent, cfg.priority_epsilon
                     )
                 done += chunk
         return steps
@@ -162,6 +163,10 @@ class _Training:
         self.grad = torch.empty_like(agent.params)
         self.grad_layers = network.layers(self.grad)
         self.adam_step = torch.tensor(float(self.start))
+        cfg = agent.config
+        self.gamma, self.T_train, self.target_update_period = cfg.gamma, cfg.T_train, cfg.target_update_period
+        self.params, self.target_params = agent.params, agent.target_params
+        self.optimizer, self.adam_state = agent.optimizer, agent.adam_state
 
     def __enter__(self) -> "_Training":
         return self
@@ -171,22 +176,22 @@ class _Training:
         self.agent.adam_state["step"] += self.steps
 
     def step(self, s, a, r, s2, terminal) -> torch.Tensor:
-        """One step on samples (runs, B, ...) with positions in network units; returns the TD errors."""
-        agent, cfg = self.agent, self.agent.config
+        """One step on samples (runs, B, ...) with positions in network units; returns the TD errors.
+
+        a, r and terminal are columns (runs, B, 1), as `replay.columns` gives them; so are the TD errors."""
         b = s.shape[1]
         x = torch.cat([s, s2], dim=1)
         q_live, acts = network.forward(self.live, x)
         q_now, q_live_next = q_live[:, :b], q_live[:, b:]
         q_target_next, _ = network.forward(self.target, x[:, b:])
-        y = expected_sarsa_target(r, terminal, q_live_next, q_target_next, cfg.gamma, cfg.T_train)
-        action = a.unsqueeze(-1)
-        td_error = q_now.gather(2, action).squeeze(-1) - y
+        y = expected_sarsa_target(r, terminal, q_live_next, q_target_next, self.gamma, self.T_train, keepdim=True)
+        td_error = q_now.gather(2, a) - y
         # d/dQ of mean((Q(s,a) - target)^2): the target is held fixed (semi-gradient).
-        grad_q = torch.zeros_like(q_now).scatter_(2, action, (2.0 / b) * td_error.unsqueeze(-1))
+        grad_q = torch.zeros_like(q_now).scatter_(2, a, (2.0 / b) * td_error)
         network.backward(self.live, acts.first(b), grad_q, self.grad, self.grad_layers)
         self.adam_step += 1
-        agent.optimizer.step(agent.params, self.grad, agent.adam_state, self.adam_step)
+        self.optimizer.step(self.params, self.grad, self.adam_state, self.adam_step)
         self.steps += 1
-        if (self.start + self.steps) % cfg.target_update_period == 0:
-            agent.target_params.copy_(agent.params)
+        if (self.start + self.steps) % self.target_update_period == 0:
+            self.target_params.copy_(self.params)
         return td_error

@@ -47,6 +47,33 @@ def contains(sorted_keys: torch.Tensor, query: torch.Tensor) -> torch.Tensor:
     return sorted_keys[i] == query
 
 
+KEY_FLAGS = 262139
+"""A prime near 2**18: `KeySet`'s flags take 256 KB, which stays in a core's L2 cache."""
+
+
+class KeySet:
+    """A set of run-tagged lattice keys (all runs' at once) that answers membership for many queries.
+
+    A flag per residue of the keys modulo a prime rules out almost every query with one lookup; only
+    the few whose flag is set are searched for among the sorted keys. The answers are exact, as
+    `contains` gives them, at a fraction of a search per query (Dyna asks ~10^5 at a time)."""
+
+    def __init__(self, sorted_keys: torch.Tensor):
+        self.keys = sorted_keys
+        self.flags = torch.zeros(KEY_FLAGS, dtype=torch.bool)
+        self.flags[sorted_keys % KEY_FLAGS] = True
+
+    def __len__(self) -> int:
+        return self.keys.numel()
+
+    def contains(self, query: torch.Tensor) -> torch.Tensor:
+        """True where a run-tagged key (any shape) is in the set."""
+        answer = self.flags[query % KEY_FLAGS]
+        candidates = answer.nonzero(as_tuple=True)
+        answer[candidates] = contains(self.keys, query[candidates])
+        return answer
+
+
 class KnownPositions(NamedTuple):
     """What the environment model knows, as lattice keys (see `lattice.key`)."""
 
@@ -56,10 +83,10 @@ class KnownPositions(NamedTuple):
     """(runs,) where each run's visited states start in `visited`."""
     visited_count: torch.Tensor
     """(runs,) how many visited states each run has."""
-    ruptures: torch.Tensor
-    """All runs' known rupture positions as one sorted 1-D tensor of run-tagged keys."""
-    successes: torch.Tensor
-    """All runs' known success positions as one sorted 1-D tensor of run-tagged keys."""
+    ruptures: KeySet
+    """All runs' known rupture positions, as run-tagged keys."""
+    successes: KeySet
+    """All runs' known success positions, as run-tagged keys."""
 
 
 class Experience:
@@ -176,8 +203,8 @@ class Experience:
             visited=lattice.strip_row(visited),
             visited_offset=offset,
             visited_count=count,
-            ruptures=ruptures,
-            successes=successes,
+            ruptures=KeySet(ruptures),
+            successes=KeySet(successes),
         )
 
 
@@ -203,15 +230,14 @@ class PrioritizedSampler:
         return index, self.rows.gather(1, index.unsqueeze(-1).expand(-1, -1, _WIDTH))
 
 
-def unpack(packed_angstrom: torch.Tensor) -> Batch:
-    """Packed transitions (..., 9), already in Å (see PACKED_TO_ANGSTROM), as a Batch of views."""
-    return Batch(
-        s=packed_angstrom[..., _S],
-        a=packed_angstrom[..., _A].long(),
-        r=packed_angstrom[..., _R],
-        s2=packed_angstrom[..., _S2],
-        terminal=packed_angstrom[..., _TERMINAL] > 0,
-    )
+_COLUMN_WIDTHS = (3, 1, 1, 3, 1)
+
+
+def columns(packed: torch.Tensor) -> tuple[torch.Tensor, ...]:
+    """Packed transitions (..., 9) as views s (..., 3), a (..., 1) as int64, r (..., 1), s' (..., 3)
+    and terminal (..., 1) as bool: what one training step reads, in one split."""
+    s, a, r, s2, terminal = packed.split(_COLUMN_WIDTHS, dim=-1)
+    return s, a.long(), r, s2, terminal > 0
 
 
 def pack(s, a, r, s2, terminal) -> torch.Tensor:

@@ -20,11 +20,12 @@ def expected_sarsa_target(
     q_target_next: torch.Tensor,
     gamma: float,
     T_train: float,
+    keepdim: bool = False,
 ) -> torch.Tensor:
     """r + gamma * sum_a pi_live(s', a; T_train) Q_target(s', a), and r alone where s' is terminal.
 
     The live network gives the training policy's probabilities and the target network the values
-    (double Q-learning, paper Methods).
+    (double Q-learning, paper Methods). `keepdim`: reward and terminal keep the action axis, as size 1.
     """
-    expected = (boltzmann(q_live_next, T_train) * q_target_next).sum(dim=-1)
+    expected = (boltzmann(q_live_next, T_train) * q_target_next).sum(dim=-1, keepdim=keepdim)
     return torch.where(terminal, reward, reward + gamma * expected)

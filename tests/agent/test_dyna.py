@@ -26,13 +26,13 @@ def test_model_samples_never_start_or_walk_onto_a_known_rupture():
     known = straight_up_experience(5, runs=3).known_positions()
     s, a, r, s2, terminal = model_samples(known, 20000, 4, torch.Generator().manual_seed(0))
     runs = torch.arange(3).unsqueeze(1)
-    assert not contains(known.ruptures, lattice.key(s, runs)).any()
+    assert not contains(known.ruptures.keys, lattice.key(s, runs)).any()
 
 
 def test_model_scores_known_ruptures_minus_one_and_terminal():
     known = straight_up_experience(5).known_positions()
     s, a, r, s2, terminal = model_samples(known, 20000, 4, torch.Generator().manual_seed(1))
-    at_rupture = contains(known.ruptures, lattice.key(s2, torch.zeros(1, 1)))
+    at_rupture = contains(known.ruptures.keys, lattice.key(s2, torch.zeros(1, 1)))
     assert at_rupture.any()
     assert (r[at_rupture] == -1.0).all() and terminal[at_rupture].all()
     assert (r[~at_rupture] == 0.01).all() and not terminal[~at_rupture].any()

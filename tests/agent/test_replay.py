@@ -1,7 +1,7 @@
 import torch
 
 from nanofab_cli.agent import lattice
-from nanofab_cli.agent.replay import Experience, contains
+from nanofab_cli.agent.replay import KEY_FLAGS, Experience, KeySet, contains
 
 
 def add(experience, s, a, r, s2, terminal):
@@ -68,9 +68,9 @@ def test_known_positions_separate_ruptures_successes_and_visited_states():
     assert known.visited_count.tolist() == [2, 2]
     both_runs = torch.arange(2)
     rupture_keys = lattice.key(torch.tensor([[1, 0, 2], [1, 0, 2]]), both_runs)
-    assert contains(known.ruptures, rupture_keys).tolist() == [True, False]
+    assert known.ruptures.contains(rupture_keys).tolist() == [True, False]
     success_keys = lattice.key(torch.tensor([[0, 0, 2], [0, 0, 2]]), both_runs)
-    assert contains(known.successes, success_keys).tolist() == [False, True]
+    assert known.successes.contains(success_keys).tolist() == [False, True]
 
 
 def test_state_dict_round_trip_is_exact():
@@ -90,7 +90,7 @@ def test_tagged_membership_matches_the_per_run_rows():
     expected = [[True, False, True, False], [True, True, False, True]]
     assert contains(tagged, lattice.with_row(query, torch.arange(2).unsqueeze(1))).tolist() == expected
     assert not contains(torch.empty(0, dtype=torch.long), query).any()
-    assert experience.known_positions().ruptures.numel() == 0
+    assert len(experience.known_positions().ruptures) == 0
 
 
 def test_ruptures_inherited_from_another_tip_are_not_known_to_the_model():
@@ -106,9 +106,22 @@ def test_ruptures_inherited_from_another_tip_are_not_known_to_the_model():
     known = experience.known_positions()
     run0 = torch.zeros(1)
     theirs, ours = lattice.key(torch.tensor([[0, 0, 2]]), run0), lattice.key(torch.tensor([[1, 0, 2]]), run0)
-    assert not contains(known.ruptures, theirs).any() and contains(known.ruptures, ours).all()
+    assert not known.ruptures.contains(theirs).any() and known.ruptures.contains(ours).all()
     assert known.visited_count.tolist() == [3]  # (0,0,0), (0,0,1), (1,0,1): inherited states still start samples
     again = Experience.from_state_dict(experience.state_dict())
     assert again.inherited.tolist() == [2]
     older = {k: v for k, v in experience.state_dict().items() if k != "inherited"}
     assert Experience.from_state_dict(older).inherited.tolist() == [0]
+
+
+def test_key_set_answers_exactly_as_the_sorted_search_even_when_residues_collide():
+    g = torch.Generator().manual_seed(4)
+    keys = torch.unique(lattice.key(torch.randint(-40, 40, (500, 3), generator=g), torch.randint(0, 8, (500,), generator=g)))
+    # Queries: every key, keys moved by multiples of the prime (same flag, not in the set), random keys.
+    colliding = keys + KEY_FLAGS * torch.randint(1, 5, keys.shape, generator=g)
+    random = lattice.key(torch.randint(-40, 40, (5000, 3), generator=g), torch.randint(0, 8, (5000,), generator=g))
+    query = torch.cat([keys, colliding, random]).view(-1, 1)
+    answer = KeySet(keys).contains(query)
+    assert torch.equal(answer, contains(keys, query))
+    assert answer.view(-1)[: len(keys)].all() and not answer.view(-1)[len(keys) : 2 * len(keys)].any()
+    assert not KeySet(torch.empty(0, dtype=torch.long)).contains(query).any()
