@@ -125,9 +125,10 @@ class Activations(NamedTuple):
 
 def forward(p: Layers, x: torch.Tensor) -> tuple[torch.Tensor, Activations]:
     """Q-values (runs, batch, 5) for inputs x (runs, batch, 3) and layers p, and what backward needs."""
-    h1 = torch.baddbmm(p.b1, x, p.W1).tanh_()
-    h2 = torch.baddbmm(p.b2, h1, p.W2).tanh_()
-    out = torch.baddbmm(p.b3, h2, p.W3)
+    # bmm then add_ gives baddbmm's values bit for bit, and faster: baddbmm first copies the bias out.
+    h1 = torch.bmm(x, p.W1).add_(p.b1).tanh_()
+    h2 = torch.bmm(h1, p.W2).add_(p.b2).tanh_()
+    out = torch.bmm(h2, p.W3).add_(p.b3)
     return torch.matmul(out, _COMBINE), Activations(x, h1, h2)
 
 
