@@ -1,7 +1,7 @@
 schema_version: 1
 tip: pretrained
-created: '2026-12-12T12:04:29+00:00'
-saved: '2026-12-12T12:04:29+00:00'
+created: '2026-12-12T10:03:56+00:00'
+saved: '2026-12-12T10:03:57+00:00'
 origin: pretrained
 agent_config:
   T_act: 0.004
@@ -20,10 +20,10 @@ agent_config:
 experiments:
 - number: 0
   state: success
-  n: 18
+  n: 14
   started: null
-  ended: '2026-12-12T12:04:29+00:00'
-  source: nanofab simulate, run 1
+  ended: '2026-12-12T10:03:56+00:00'
+  source: nanofab simulate, run 3
   settings:
     runs: 4
     agent: both
@@ -33,4 +33,4 @@ experiments:
     seed: 0
     shards: 2
   confirmation: null
-episodes_in_memory: 18
+episodes_in_memory: 14
