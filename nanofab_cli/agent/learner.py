@@ -154,10 +154,10 @@ class _Training:
 
     def __init__(self, agent: Agent):
         counts = torch.cat([agent.train_steps.double(), agent.adam_state["step"].double()])
-        if not bool((counts == counts[0]).all()):
+        self.start = int(counts[0]) if counts.numel() else 0
+        if not bool((counts == self.start).all()):
             raise ValueError("all runs of one batch must share their training-step count to train together")
         self.agent = agent
-        self.start = int(counts[0]) if len(counts) else 0
         self.steps = 0
         self.live, self.target = network.layers(agent.params), network.layers(agent.target_params)
         self.grad = torch.empty_like(agent.params)
