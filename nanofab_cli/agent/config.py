@@ -41,6 +41,16 @@ class AgentConfig:
     tanh units sharper, and far fewer runs end in the dead end above the lower hose (climbing
     straight up into the upper narrow band); 1/3 Å is where the failures were fewest."""
 
+    bounded_target: bool = True
+    """Clip the Expected-SARSA target to the returns the task can give, [-1, 1 + 0.01 / (1 - gamma)].
+
+    Not in the paper. Its training policy (T_train = -0.1) weights the lowest next Q-value almost
+    alone, so errors of the network are bootstrapped downwards; in about one run of 80 they diverged
+    (Q near -130 at the origin, seed 0, run 74), a known rupture then looked better than any move
+    that survived, and the agent walked into it for its last 53 episodes. Clipped, the same 80 runs
+    gave 77 successes and a median n of 21 [17-24], against 76 and 26 [21-31]. False gives the
+    paper's target unchanged."""
+
     def __post_init__(self) -> None:
         if self.T_act <= 0:
             raise ValueError("T_act must be positive: the agent acts greedily towards high Q")

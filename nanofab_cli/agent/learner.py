@@ -14,7 +14,7 @@ import torch
 from nanofab_cli.agent import dyna, lattice, network
 from nanofab_cli.agent.config import AgentConfig
 from nanofab_cli.agent.replay import Batch, Experience, columns, network_units
-from nanofab_cli.agent.targets import boltzmann, expected_sarsa_target
+from nanofab_cli.agent.targets import boltzmann, expected_sarsa_target, return_bounds
 
 
 class Agent:
@@ -165,6 +165,11 @@ class _Training:
         self.adam_step = torch.tensor(float(self.start))
         cfg = agent.config
         self.gamma, self.T_train, self.target_update_period = cfg.gamma, cfg.T_train, cfg.target_update_period
+        self.bounds = (
+            return_bounds(cfg.gamma, dyna.STEP_REWARD, dyna.RUPTURE_REWARD, dyna.SUCCESS_REWARD)
+            if cfg.bounded_target
+            else None
+        )
         self.params, self.target_params = agent.params, agent.target_params
         self.optimizer, self.adam_state = agent.optimizer, agent.adam_state
 
@@ -184,7 +189,9 @@ class _Training:
         q_live, acts = network.forward(self.live, x)
         q_now, q_live_next = q_live[:, :b], q_live[:, b:]
         q_target_next, _ = network.forward(self.target, x[:, b:])
-        y = expected_sarsa_target(r, terminal, q_live_next, q_target_next, self.gamma, self.T_train, keepdim=True)
+        y = expected_sarsa_target(
+            r, terminal, q_live_next, q_target_next, self.gamma, self.T_train, keepdim=True, bounds=self.bounds
+        )
         td_error = q_now.gather(2, a) - y
         # d/dQ of mean((Q(s,a) - target)^2): the target is held fixed (semi-gradient).
         grad_q = torch.zeros_like(q_now).scatter_(2, a, (2.0 / b) * td_error)

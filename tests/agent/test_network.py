@@ -7,7 +7,8 @@ from torch import nn
 from nanofab_cli.agent import Agent, AgentConfig
 from nanofab_cli.agent import network
 from nanofab_cli.agent.replay import Batch
-from nanofab_cli.agent.targets import expected_sarsa_target
+from nanofab_cli.agent.dyna import RUPTURE_REWARD, STEP_REWARD, SUCCESS_REWARD
+from nanofab_cli.agent.targets import expected_sarsa_target, return_bounds
 
 
 class ReferenceDueling(nn.Module):
@@ -72,12 +73,14 @@ def test_batched_training_steps_equal_each_runs_own_autograd_steps():
         optimizer = torch.optim.Adam(live.parameters(), lr=config.learning_rate)
         references.append((live, target, optimizer))
     scale = config.input_scale_per_angstrom
+    bounds = return_bounds(config.gamma, STEP_REWARD, RUPTURE_REWARD, SUCCESS_REWARD)
     for step, batch in enumerate(batches, start=1):
         td = agent.training_step(batch)
         for run, (live, target, optimizer) in enumerate(references):
             s, a, r, s2, terminal = (t[run] for t in batch)
             with torch.no_grad():
-                y = expected_sarsa_target(r, terminal, live(s2 * scale), target(s2 * scale), config.gamma, config.T_train)
+                y = expected_sarsa_target(r, terminal, live(s2 * scale), target(s2 * scale), config.gamma, config.T_train,
+                                          bounds=bounds)
             q_sa = live(s * scale).gather(1, a.unsqueeze(1)).squeeze(1)
             loss = ((q_sa - y) ** 2).mean()
             optimizer.zero_grad()
