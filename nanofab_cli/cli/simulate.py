@@ -25,16 +25,19 @@ AGENT_CHOICES = ("both", "model-based", "rupture-avoidance", "baseline", "all")
 @click.option("--shards", type=click.IntRange(min=1), default=2, show_default=True,
               help="Split the runs into this many independent batches, run in parallel on up to as many cores. "
                    "The results depend on --seed and --shards only, never on the machine.")
+@click.option("--paper-target", is_flag=True,
+              help="Train on the paper's Expected-SARSA target as it is, not clipped to the returns the task can give.")
 @click.option("--out", type=click.Path(path_type=Path, dir_okay=False), help="Write the results file (JSON) here.")
 @click.option("--save-agent", type=click.Path(path_type=Path, file_okay=False),
               help="Save the first run to succeed as a pretrained agent (profile folder), e.g. profiles/pretrained.")
-def simulate(runs, agent, trajectory, tip_strength, max_episodes, seed, shards, out, save_agent) -> None:
+def simulate(runs, agent, trajectory, tip_strength, max_episodes, seed, shards, paper_target, out, save_agent) -> None:
     """Run many independent agents at once against the synthetic corridor task."""
     from drivers.simulated.corridor import TrajectoryError
     from nanofab_cli.simulation import job
 
     try:
-        settings = job.SimulateSettings(runs, agent, trajectory, tip_strength, max_episodes, seed, shards)
+        settings = job.SimulateSettings(runs, agent, trajectory, tip_strength, max_episodes, seed, shards,
+                                        bounded_target=not paper_target)
         corridor = job.build_corridor(settings)
         if out is not None:
             job.check_writable(out)

@@ -9,7 +9,7 @@ from pathlib import Path
 from typing import Any, Callable
 
 from drivers.simulated.corridor import Corridor, builtin_trajectory, load_trajectory
-from nanofab_cli.agent import VARIANTS
+from nanofab_cli.agent import VARIANTS, AgentConfig
 from nanofab_cli.files import unwritable_reason
 from nanofab_cli.simulation.results import episode_statistics, results_document, write_json_atomically
 from nanofab_cli.simulation.runner import Progress, VariantResult, simulate_variant
@@ -31,6 +31,8 @@ class SimulateSettings:
     max_episodes: int = 150
     seed: int = 0
     shards: int = RUN_SHARDS
+    bounded_target: bool = True
+    """False: the agents train on the paper's Expected-SARSA target, unclipped (see AgentConfig)."""
 
     def __post_init__(self) -> None:
         if self.runs < 1:
@@ -126,7 +128,8 @@ def _run_shard(shard: Shard, settings: SimulateSettings, corridor: Corridor, on_
         run_ids = shard.run_ids(settings.runs)
         success = None if on_success is None else (lambda row, agent: on_success(run_ids[row], agent))
         result = simulate_variant(shard.variant, len(run_ids), corridor, settings.max_episodes,
-                                  shard.seed(settings.seed), on_progress=on_progress, on_success=success)
+                                  shard.seed(settings.seed), base_config=AgentConfig(bounded_target=settings.bounded_target),
+                                  on_progress=on_progress, on_success=success)
     finally:
         torch.set_num_threads(threads)
     for record in result.runs:

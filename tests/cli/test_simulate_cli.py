@@ -120,3 +120,11 @@ def test_ctrl_c_stops_every_shard_at_once_with_one_line_and_writes_nothing(tmp_p
         time.sleep(0.5)
     else:
         pytest.fail("a process of the interrupted simulate is still alive")
+
+
+def test_paper_target_is_recorded_in_the_results(tmp_path):
+    out = tmp_path / "r.json"
+    result = nanofab("simulate", "--runs", "1", "--tip-strength", "2.5", "--max-episodes", "2", "--paper-target",
+                     "--out", str(out))
+    assert result.returncode == 0, result.stderr
+    assert read_results(out)["settings"]["bounded_target"] is False

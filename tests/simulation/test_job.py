@@ -56,3 +56,19 @@ def test_the_kept_pretrained_agent_is_the_earliest_success_whatever_order_shards
     keeper(0, agent_after(3))
     keeper(2, agent_after(5))
     assert keeper.run == 0 and int(keeper.agent.episodes[0]) == 3
+
+
+def test_paper_target_setting_reaches_every_shards_agents(monkeypatch):
+    seen = []
+
+    def recording(*args, base_config=None, **kwargs):
+        seen.append(base_config.bounded_target)
+        return simulate_variant(*args, base_config=base_config, **kwargs)
+
+    monkeypatch.setattr(job, "simulate_variant", recording)
+    monkeypatch.setattr(job.os, "cpu_count", lambda: 1)  # in this process, where the recorder is
+    for bounded in (False, True):
+        settings = job.SimulateSettings(runs=2, seed=3, shards=2, bounded_target=bounded, **QUICK)
+        outcome = job.run(settings, job.build_corridor(settings))
+        assert outcome.settings.as_dict()["bounded_target"] is bounded
+    assert seen == [False, False, True, True]
