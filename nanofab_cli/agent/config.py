@@ -48,8 +48,8 @@ class AgentConfig:
     alone, so errors of the network are bootstrapped downwards; in about one run of 80 they diverged
     (Q near -130 at the origin, seed 0, run 74), a known rupture then looked better than any move
     that survived, and the agent walked into it for its last 53 episodes. Clipped, the same 80 runs
-    gave 77 successes and a median n of 21 [17-24], against 76 and 26 [21-31]. False gives the
-    paper's target unchanged."""
+    gave 77 successes and a median n of 21 [17-24], against 76 and 26 [21-31]; seed 1 gave 80
+    successes and a median of 20 [16-23]. False gives the paper's target unchanged."""
 
     def __post_init__(self) -> None:
         if self.T_act <= 0:
