@@ -4,8 +4,8 @@ Invariants, enforced here and nowhere else:
 - no voltage outside a channel's limits is ever written: the request is refused before anything is sent;
 - no single write changes a channel by more than its maximum step; a longer move is ramped, at no
   more than the channel's maximum slew rate;
-- `return_to_zero` ramps every channel back to 0 V (the origin) under the same rules, and the envelope
-  does so on every exit when used as a context manager. When the source no longer answers, it says
+- `return_to_zero` ramps every channel back to 0 V (the origin) under the same rules, no stop signal
+  (drivers/signals.py) can cut it short, and the envelope does so on every exit when used as a context manager. When the source no longer answers, it says
   which channel was left at which voltage.
 """
 
@@ -19,6 +19,7 @@ from typing import Callable, Mapping
 
 from drivers.errors import DriverError, LimitError
 from drivers.protocols import Position, VoltageSource
+from drivers.signals import deferred
 
 log = logging.getLogger(__name__)
 
@@ -159,7 +160,14 @@ class OffsetEnvelope:
                 self._unsure.discard(channel)
 
     def return_to_zero(self) -> None:
-        """Ramp every channel to 0 V. Raises LeftBehindError naming the channels when the source fails."""
+        """Ramp every channel to 0 V. Raises LeftBehindError naming the channels when the source fails.
+
+        No stop signal interrupts it: they are held back until the channels are at zero (or reported).
+        """
+        with deferred():
+            self._return_to_zero()
+
+    def _return_to_zero(self) -> None:
         if self._unsure:
             self._reread_unsure()
         try:
