@@ -21,9 +21,12 @@ class CompositeSource:
             if all(source is not known for known in self.instruments):
                 self.instruments.append(source)
 
-    def write_voltage(self, channel: str, volts: float) -> None:
+    def write_voltage(self, channel: str, volts: float, confirm: bool = True) -> None:
         source, own = self._routes[channel]
-        source.write_voltage(own, volts)
+        if confirm:
+            source.write_voltage(own, volts)
+        else:
+            source.write_voltage(own, volts, confirm=False)
 
     def read_voltage(self, channel: str) -> float:
         source, own = self._routes[channel]

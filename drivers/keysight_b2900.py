@@ -104,15 +104,18 @@ class B2900Source:
             check_errors(self.transport, after=f"the configuration of channel {channel}")
             log.info("%s: channel %s ready (output was %s)", self.name, channel, "on" if output_on else "off")
 
-    def write_voltage(self, channel: str, volts: float) -> None:
-        """Set one output (only `OffsetEnvelope` calls this); refused here too outside the channel's range."""
+    def write_voltage(self, channel: str, volts: float, confirm: bool = True) -> None:
+        """Set one output (only `OffsetEnvelope` calls this); refused here too outside the channel's range.
+
+        `confirm=False`: the write alone, without the error query (see VoltageSource.write_voltage).
+        """
         if channel not in self._range_volts:
             raise LimitError(f"{self.name}: channel {channel} is not an offset channel")
         if not math.isfinite(volts) or abs(volts) > self._range_volts[channel]:
             raise LimitError(f"{self.name}: refused {volts!r} V on channel {channel}: outside its range")
         command = VOLTS_SET.format(n=int(channel), volts=volts)
         self.transport.write(command)
-        if self.confirm_writes:
+        if confirm and self.confirm_writes:
             check_errors(self.transport, after=command)
 
     def read_voltage(self, channel: str) -> float:

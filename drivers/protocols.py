@@ -51,8 +51,12 @@ class VoltageSource(Protocol):
 
     channels: tuple[str, ...]
 
-    def write_voltage(self, channel: str, volts: float) -> None:
-        """Set one output. Only `drivers.safety.OffsetEnvelope` calls this."""
+    def write_voltage(self, channel: str, volts: float, confirm: bool = True) -> None:
+        """Set one output. Only `drivers.safety.OffsetEnvelope` calls this.
+
+        `confirm=False` sends the write alone, with no query (no error queue, no readback): the
+        envelope's last resort to ramp an instrument to zero that no longer answers, or garbles.
+        """
 
     def read_voltage(self, channel: str) -> float:
         """The output's present setpoint in V."""

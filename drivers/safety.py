@@ -2,11 +2,15 @@
 
 Invariants, enforced here and nowhere else:
 - no voltage outside a channel's limits is ever written: the request is refused before anything is sent;
-- no single write changes a channel by more than its maximum step; a longer move is ramped, at no
-  more than the channel's maximum slew rate;
+- no single write changes a channel by more than its maximum step; a longer move is ramped;
+- no channel changes faster than its maximum slew rate, within a move or across moves, whatever the
+  caller does between them: before each write the envelope waits until the change divided by the time
+  since that channel's last write is within the rate (one check, in `_write`);
 - `return_to_zero` ramps every channel back to 0 V (the origin) under the same rules, no stop signal
-  (drivers/signals.py) can cut it short, and the envelope does so on every exit when used as a context manager. When the source no longer answers, it says
-  which channel was left at which voltage.
+  (drivers/signals.py) can cut it short, and the envelope does so on every exit when used as a context
+  manager. When an instrument stops answering (or garbles its answers), its channels are still ramped
+  to 0 V by writes alone, as such an instrument usually still obeys them; then the error says which
+  channels could not be confirmed at zero, and where they were last confirmed.
 """
 
 from __future__ import annotations
@@ -15,7 +19,7 @@ import logging
 import math
 import time
 from dataclasses import dataclass
-from typing import Callable, Mapping
+from typing import Callable, Iterable, Mapping
 
 from drivers.errors import DriverError, LimitError
 from drivers.protocols import Position, VoltageSource
@@ -24,6 +28,11 @@ from drivers.signals import deferred
 log = logging.getLogger(__name__)
 
 _EPS = 1e-12
+
+RESOLUTION_PER_STEP = 1e-3
+"""A channel's resolution, as a fraction of its max step: how far the level an instrument is sent may
+differ from the level the envelope checked (a command template's rounding, drivers/scpi_generic.py).
+At 1/1000 a step can grow by at most 0.2 % through rounding."""
 
 
 @dataclass(frozen=True)
@@ -49,25 +58,57 @@ class ChannelLimits:
     def allows(self, volts: float) -> bool:
         return math.isfinite(volts) and self.min_volts - _EPS <= volts <= self.max_volts + _EPS
 
+    @property
+    def resolution_volts(self) -> float:
+        """How closely a level sent must match the level checked: `RESOLUTION_PER_STEP` of the max step."""
+        return self.max_step_volts * RESOLUTION_PER_STEP
+
 
 class LeftBehindError(DriverError):
-    """Returning to zero failed; `left` maps each channel that may not be at 0 V to its last known voltage."""
+    """Returning to zero failed: some channels may not be at 0 V.
 
-    def __init__(self, left: Mapping[str, float], cause: BaseException):
+    `left` maps each of them to the last level sent to it without error; `confirmed` to the last level
+    its instrument confirmed; `sent_to_zero` holds those whose whole ramp to 0 V was sent by writes
+    alone (unconfirmed: the instrument did not answer, but it may well have obeyed).
+    """
+
+    def __init__(self, left: Mapping[str, float], cause: BaseException,
+                 confirmed: Mapping[str, float] | None = None, sent_to_zero: Iterable[str] = ()):
         self.left = dict(left)
-        where = ", ".join(f"{ch} at {v:+.6g} V" for ch, v in self.left.items())
-        super().__init__(f"could not return the offsets to zero ({cause}); left behind: {where}. "
-                         "Set these outputs to 0 V by hand before touching the tip.")
+        self.confirmed = dict(left if confirmed is None else confirmed)
+        self.sent_to_zero = set(sent_to_zero)
+        self.cause = cause
+        where = []
+        for channel, volts in self.left.items():
+            notes = []
+            if channel in self.sent_to_zero:
+                notes.append("sent by writes alone, not confirmed")
+            elif confirmed is not None:
+                notes.append("writes alone failed too")
+            last = self.confirmed.get(channel, volts)
+            if last != volts:
+                notes.append(f"last confirmed {last:+.6g} V")
+            where.append(f"{channel} at {volts:+.6g} V" + (f" ({'; '.join(notes)})" if notes else ""))
+        if self.sent_to_zero:
+            what = "Check that these outputs read 0 V, or set them to 0 V by hand, before touching the tip."
+        else:
+            what = "Set these outputs to 0 V by hand before touching the tip."
+        super().__init__(f"could not return the offsets to zero ({cause}); left behind: {', '.join(where)}. {what}")
 
 
 class OffsetEnvelope:
-    """Writes offset voltages to a source, only inside the limits, only in small enough steps."""
+    """Writes offset voltages to a source, only inside the limits, only in small and slow enough steps.
+
+    `sleep` and `clock` (seconds, monotonic) are injectable for tests: the pacing waits with `sleep`
+    until `clock` says a write may leave.
+    """
 
     def __init__(
         self,
         source: VoltageSource,
         limits: Mapping[str, ChannelLimits],
         sleep: Callable[[float], None] = time.sleep,
+        clock: Callable[[], float] = time.monotonic,
     ):
         missing = [ch for ch in source.channels if ch not in limits]
         if missing:
@@ -75,8 +116,13 @@ class OffsetEnvelope:
         self.source = source
         self.limits = dict(limits)
         self._sleep = sleep
+        self._clock = clock
         self._volts: dict[str, float] = {}
-        self._unsure: set[str] = set()  # channels whose last write failed: the instrument may have taken it
+        self._written_at: dict[str, float] = {}  # clock time after each channel's last write returned
+        self._unsure: dict[str, float] = {}  # channel -> level of its last write, which failed: it may have been taken
+        self._unconfirmed: dict[str, float] = {}  # channel -> last confirmed level, once ramped to zero by writes alone
+        self._lost_cause: BaseException | None = None
+        self._sent_to_zero: set[str] = set()
         for channel in source.channels:
             volts = float(source.read_voltage(channel))
             if not self.limits[channel].allows(volts):
@@ -86,6 +132,8 @@ class OffsetEnvelope:
                     "set it inside them by hand before connecting"
                 )
             self._volts[channel] = volts
+            # When the level found was last changed is unknown: count it as written just now.
+            self._written_at[channel] = clock()
 
     @property
     def volts(self) -> dict[str, float]:
@@ -103,29 +151,28 @@ class OffsetEnvelope:
                     f"refused: channel {channel} to {volts:+.6g} V is outside its limits "
                     f"[{limit.min_volts:g}, {limit.max_volts:g}] V; nothing was written"
                 )
+            if channel in self._unconfirmed:
+                raise LimitError(
+                    f"refused: channel {channel} was sent to 0 V by writes alone and its instrument has not "
+                    "confirmed where it is; nothing was written"
+                )
 
-    def ramp_plan(self, targets: Mapping[str, float]) -> tuple[list[dict[str, float]], float]:
-        """The writes of a move (each within every channel's max step) and the wait between them."""
+    def ramp_plan(self, targets: Mapping[str, float]) -> list[dict[str, float]]:
+        """The writes of a move, each within every channel's max step (the pacing is `_write`'s)."""
         start = self._volts
         delta = {ch: targets[ch] - start[ch] for ch in targets}
         n = max([math.ceil(abs(d) / self.limits[ch].max_step_volts - 1e-9) for ch, d in delta.items()] + [0])
-        if n == 0:
-            return [], 0.0
-        interval = max(abs(d) / n / self.limits[ch].max_slew_volts_per_s for ch, d in delta.items())
-        plan = []
-        for i in range(1, n + 1):
-            step = {ch: (targets[ch] if i == n else start[ch] + d * i / n) for ch, d in delta.items() if d != 0.0}
-            plan.append(step)
-        return plan, interval
+        return [
+            {ch: (targets[ch] if i == n else start[ch] + d * i / n) for ch, d in delta.items() if d != 0.0}
+            for i in range(1, n + 1)
+        ]
 
     def set(self, targets: Mapping[str, float]) -> None:
         """Move the given channels to their targets, ramped; refused whole if any target is out of limits."""
         targets = {ch: float(v) for ch, v in targets.items()}
         self.check(targets)
-        plan, interval = self.ramp_plan(targets)
-        for i, step in enumerate(plan):
-            if i:
-                self._sleep(interval)
+        plan = self.ramp_plan(targets)
+        for step in plan:
             for channel, volts in step.items():
                 self._write(channel, volts)
         if plan:
@@ -133,34 +180,59 @@ class OffsetEnvelope:
             if settle:
                 self._sleep(settle)
 
-    def _write(self, channel: str, volts: float) -> None:
+    def _write(self, channel: str, level: float, confirm: bool = True) -> None:
         limit = self.limits[channel]
         # The last line of defence: whatever the plan, this write stays inside the envelope.
-        if not limit.allows(volts) or abs(volts - self._volts[channel]) > limit.max_step_volts + 1e-9:
-            raise LimitError(f"internal: refused a write of {volts:+.6g} V to channel {channel}")
+        if not limit.allows(level) or abs(level - self._volts[channel]) > limit.max_step_volts + 1e-9:
+            raise LimitError(f"internal: refused a write of {level:+.6g} to channel {channel}")
+        self._pace(channel, level)
         try:
-            self.source.write_voltage(channel, volts)
-        except BaseException:
-            self._unsure.add(channel)
+            if confirm:
+                self.source.write_voltage(channel, level)
+            else:
+                self.source.write_voltage(channel, level, confirm=False)
+        except LimitError:  # the driver refused it before sending anything
             raise
-        self._volts[channel] = volts
-        self._unsure.discard(channel)
+        except BaseException:
+            self._written_at[channel] = self._clock()
+            self._unsure[channel] = level
+            raise
+        self._written_at[channel] = self._clock()
+        self._volts[channel] = level
+        self._unsure.pop(channel, None)
 
-    def _reread_unsure(self) -> None:
-        """After a failed write, take the setpoint the instrument reports, if it answers with one inside the limits."""
-        for channel in sorted(self._unsure):
+    def _pace(self, channel: str, level: float) -> None:
+        """Wait until `level` is no faster than the channel's slew from each level it may be at now."""
+        may_be_at = [self._volts[channel]] + ([self._unsure[channel]] if channel in self._unsure else [])
+        change = max(abs(level - at) for at in may_be_at)
+        # From the end of the last write, which the instrument took at some moment before it returned.
+        wait = self._written_at[channel] + change / self.limits[channel].max_slew_volts_per_s - self._clock()
+        if wait > 0:
+            self._sleep(wait)
+
+    def _reread_doubtful(self) -> None:
+        """Take the setpoint the instrument reports for each channel it has not confirmed, where it answers.
+
+        After a failed write the reply must be within a step of the belief; after a return by writes
+        alone, anywhere inside the limits (the instrument's word is then all there is).
+        """
+        for channel in sorted(set(self._unsure) | set(self._unconfirmed)):
             try:
                 volts = float(self.source.read_voltage(channel))
             except Exception as exc:
-                log.warning("channel %s: setpoint unknown after a failed write (%s); assuming %+.6g V",
-                            channel, exc, self._volts[channel])
+                log.warning("channel %s: setpoint unknown (%s); assuming %+.6g V", channel, exc, self._volts[channel])
                 continue
-            if self.limits[channel].allows(volts) and abs(volts - self._volts[channel]) <= self.limits[channel].max_step_volts + 1e-9:
+            limit = self.limits[channel]
+            if not limit.allows(volts):
+                continue
+            if channel in self._unconfirmed or abs(volts - self._volts[channel]) <= limit.max_step_volts + 1e-9:
                 self._volts[channel] = volts
-                self._unsure.discard(channel)
+                self._unsure.pop(channel, None)
+                self._unconfirmed.pop(channel, None)
+                self._sent_to_zero.discard(channel)
 
     def return_to_zero(self) -> None:
-        """Ramp every channel to 0 V. Raises LeftBehindError naming the channels when the source fails.
+        """Ramp every channel to 0 V. Raises LeftBehindError naming the channels not confirmed at zero.
 
         No stop signal interrupts it: they are held back until the channels are at zero (or reported).
         """
@@ -168,33 +240,64 @@ class OffsetEnvelope:
             self._return_to_zero()
 
     def _return_to_zero(self) -> None:
-        if self._unsure:
-            self._reread_unsure()
+        if self._unsure or self._unconfirmed:
+            self._reread_doubtful()
+        channels = [ch for ch in self._volts if ch not in self._unconfirmed]
+        cause = None
         try:
-            self._zero(list(self._volts))
-            return
+            self._zero(channels)
         except LimitError:
             raise
         except Exception as exc:  # an instrument is lost
             cause = exc
-        # One lost instrument must not keep the others' channels up: ramp each remaining channel alone.
-        left = {}
-        for channel in [ch for ch, v in self._volts.items() if v != 0.0 or ch in self._unsure]:
-            try:
-                self._zero([channel])
-            except LimitError:
-                raise
-            except Exception as exc:
-                log.warning("channel %s: could not return to zero (%s)", channel, exc)
-                left[channel] = self._volts[channel]
-        if left:
-            raise LeftBehindError(left, cause) from cause
+        if cause is not None:
+            # One lost instrument must not keep the others' channels up: ramp each remaining channel alone.
+            left = {}
+            for channel in [ch for ch in channels if self._volts[ch] != 0.0 or ch in self._unsure]:
+                try:
+                    self._zero([channel])
+                except LimitError:
+                    raise
+                except Exception as exc:
+                    log.warning("channel %s: could not return to zero (%s)", channel, exc)
+                    left[channel] = self._volts[channel]
+            if left:
+                # A silent or garbling instrument usually still obeys: send it the ramp, unconfirmed.
+                self._sent_to_zero |= self._zero_by_writes_alone(list(left))
+                self._unconfirmed.update(left)
+                self._lost_cause = cause
+        if self._unconfirmed:
+            lost = self._lost_cause
+            raise LeftBehindError({ch: self._volts[ch] for ch in self._unconfirmed}, lost,
+                                  confirmed=self._unconfirmed, sent_to_zero=self._sent_to_zero) from lost
 
     def _zero(self, channels: list[str]) -> None:
         # A channel still unsure may be one step from what is believed: write the belief, then ramp.
-        for channel in sorted(self._unsure & set(channels)):
+        for channel in sorted(set(self._unsure) & set(channels)):
             self._write(channel, self._volts[channel])
         self.set({channel: 0.0 for channel in channels})
+
+    def _zero_by_writes_alone(self, channels: list[str]) -> set[str]:
+        """Ramp `channels` to 0 V in the usual steps and pacing, with no query at all; those fully sent."""
+        failed: set[str] = set()
+
+        def send(channel: str, level: float) -> None:
+            if channel in failed:
+                return
+            try:
+                self._write(channel, level, confirm=False)
+            except LimitError:
+                raise
+            except Exception as exc:
+                log.warning("channel %s: could not return to zero by writes alone either (%s)", channel, exc)
+                failed.add(channel)
+
+        for channel in sorted(set(self._unsure) & set(channels)):
+            send(channel, self._volts[channel])
+        for step in self.ramp_plan({channel: 0.0 for channel in channels if channel not in failed}):
+            for channel, level in step.items():
+                send(channel, level)
+        return set(channels) - failed
 
     def __enter__(self) -> "OffsetEnvelope":
         return self

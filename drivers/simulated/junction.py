@@ -71,7 +71,8 @@ class SimulatedSource:
         self._volts = {ch: 0.0 for ch in self.channels}
         self.writes: list[tuple[str, float]] = []
 
-    def write_voltage(self, channel: str, volts: float) -> None:
+    def write_voltage(self, channel: str, volts: float, confirm: bool = True) -> None:
+        """Set one output; `confirm` has no meaning here, an in-memory write always arrives."""
         self._volts[channel] = volts
         self.writes.append((channel, volts))
         self.junction.tip_moved(tuple(self._volts[ch] * self.angstrom_per_volt[ch] for ch in self.channels))

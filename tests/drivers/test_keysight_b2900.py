@@ -82,6 +82,12 @@ def test_write_voltage_sets_the_level_and_confirms_it_through_the_error_queue():
     transport.assert_done()
 
 
+def test_a_write_unconfirmed_is_the_write_alone_with_no_error_query():
+    transport = ScriptedTransport([(":SOUR2:VOLT -1.250000E-02", None)])
+    B2900Source(transport, {"2": 2.0}, IDN).write_voltage("2", -0.0125, confirm=False)
+    transport.assert_done()
+
+
 def test_write_voltage_refused_by_the_instrument_names_the_command():
     transport = ScriptedTransport([
         (":SOUR1:VOLT 1.000000E-02", None), (":SYST:ERR?", '-222,"Data out of range"'), (":SYST:ERR?", NO_ERROR),

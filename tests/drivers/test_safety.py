@@ -1,7 +1,13 @@
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from drivers.errors import InstrumentError, LimitError
+from drivers.factory import open_microscope
+from drivers.keysight_b2900 import B2900Source
 from drivers.safety import Axis, ChannelLimits, LeftBehindError, OffsetEnvelope, PiezoPositioner
+from drivers.transport import ScriptedTransport
+from labtools import voltage_writes
 
 LIMITS = {
     "a": ChannelLimits(-1.0, 1.0, max_step_volts=0.1, max_slew_volts_per_s=2.0, settle_s=0.3),
@@ -9,24 +15,61 @@ LIMITS = {
 }
 
 
-class RecordingSource:
-    """A VoltageSource that records its writes; `fail_after` writes succeed, then it fails (`fail_reads` too)."""
+class FakeClock:
+    """A monotonic clock that only `sleep` (and `advance`, the caller's own work) moves on."""
 
-    def __init__(self, channels=("a", "b"), volts=None, fail_after=None, fail_reads=False, apply_failed=False):
+    def __init__(self):
+        self.now = 0.0
+        self.sleeps = []
+
+    def __call__(self):
+        return self.now
+
+    def sleep(self, seconds):
+        assert seconds >= 0
+        self.sleeps.append(seconds)
+        self.now += seconds
+
+    def advance(self, seconds):
+        self.now += seconds
+
+
+class RecordingSource:
+    """A VoltageSource that records its writes; `fail_after` writes succeed, then it fails (`fail_reads` too).
+
+    `silent`: from `fail_after` on only confirmed writes fail (a silent instrument that still obeys).
+    With a `clock`, each write is also recorded with the clock's time when it started and when it ended.
+    """
+
+    def __init__(self, channels=("a", "b"), volts=None, fail_after=None, fail_reads=False, apply_failed=False,
+                 silent=False, clock=None, latency_s=0.0):
         self.channels = tuple(channels)
         self.volts = dict(volts or {ch: 0.0 for ch in channels})
         self.writes = []
+        self.confirmed = []
         self.fail_after = fail_after
         self.fail_reads = fail_reads
         self.apply_failed = apply_failed
+        self.silent = silent
+        self.clock = clock
+        self.latency_s = latency_s
+        self.timed = []  # (channel, volts the output took, start, end)
 
-    def write_voltage(self, channel, volts):
-        if self.fail_after is not None and len(self.writes) >= self.fail_after:
+    def write_voltage(self, channel, volts, confirm=True):
+        start = self.clock() if self.clock else 0.0
+        if self.clock:
+            self.clock.advance(self.latency_s)
+        end = self.clock() if self.clock else 0.0
+        failing = self.fail_after is not None and len(self.writes) >= self.fail_after and (confirm or not self.silent)
+        if failing:
             if self.apply_failed:  # the instrument took it, then the reply was lost
                 self.volts[channel] = volts
+                self.timed.append((channel, volts, start, end))
             raise InstrumentError(f"source: no reply to write of channel {channel}")
         self.writes.append((channel, volts))
+        self.confirmed.append(confirm)
         self.volts[channel] = volts
+        self.timed.append((channel, volts, start, end))
 
     def read_voltage(self, channel):
         if self.fail_reads:
@@ -37,9 +80,22 @@ class RecordingSource:
         pass
 
 
-def envelope(source=None, sleeps=None):
+def envelope(source=None, sleeps=None, clock=None):
     source = source or RecordingSource()
+    if clock is not None:
+        return OffsetEnvelope(source, LIMITS, sleep=clock.sleep, clock=clock), source
     return OffsetEnvelope(source, LIMITS, sleep=(sleeps.append if sleeps is not None else lambda s: None)), source
+
+
+def assert_within_slew(timed, limits, start_volts=None, connected_at=0.0):
+    """Between any two consecutive levels a channel's output took, the change is within its slew rate,
+    counted from the end of the earlier write to the start of the later one (the worst case)."""
+    last = {ch: (v, connected_at) for ch, v in (start_volts or {ch: 0.0 for ch in limits}).items()}
+    for channel, volts, start, end in timed:
+        before, at = last[channel]
+        assert abs(volts - before) <= limits[channel].max_slew_volts_per_s * (start - at) + 1e-12, \
+            (channel, before, volts, start - at)
+        last[channel] = (volts, end)
 
 
 def test_out_of_limit_target_is_refused_before_anything_is_written():
@@ -75,19 +131,78 @@ def test_long_move_is_ramped_in_steps_no_larger_than_max_step():
 
 
 def test_ramp_waits_so_that_no_channel_exceeds_its_slew_rate_then_settles():
-    sleeps = []
-    env, source = envelope(sleeps=sleeps)
+    clock = FakeClock()
+    env, source = envelope(RecordingSource(clock=clock), clock=clock)
     env.set({"a": 0.4})  # 4 steps of 0.1 V at 2 V/s: 0.05 s between writes
     assert len(source.writes) == 4
-    assert sleeps[:-1] == pytest.approx([0.05] * 3)
-    assert sleeps[-1] == 0.3  # a's settle time
+    # The level found at connect counts as written then: the first write waits too.
+    assert clock.sleeps[:-1] == pytest.approx([0.05] * 4)
+    assert clock.sleeps[-1] == 0.3  # a's settle time
 
 
 def test_move_of_both_channels_is_paced_by_the_slower_one():
-    sleeps = []
-    env, _ = envelope(sleeps=sleeps)
-    env.set({"a": 0.1, "b": 0.1})  # b needs 2 steps of 0.05 V at 1 V/s
-    assert sleeps[0] == pytest.approx(0.05)
+    clock = FakeClock()
+    env, source = envelope(RecordingSource(clock=clock), clock=clock)
+    env.set({"a": 0.1, "b": 0.1})  # b needs 2 steps of 0.05 V at 1 V/s; a would go in 2 of 0.025 s
+    b_times = [start for channel, _, start, _ in source.timed if channel == "b"]
+    assert b_times == pytest.approx([0.05, 0.10])
+    assert_within_slew(source.timed, LIMITS)
+
+
+def test_the_slew_holds_across_moves_whatever_the_caller_does_between_them():
+    clock = FakeClock()
+    env, source = envelope(RecordingSource(clock=clock), clock=clock)
+    env.set({"b": 0.05})
+    clock.advance(0.01)  # a current reading: shorter than the 0.05 s a 0.05 V step needs at 1 V/s
+    env.set({"b": 0.1})
+    [(_, _, first, _), (_, _, second, _)] = source.timed
+    assert second - first == pytest.approx(0.05)
+    clock.advance(1.0)  # long enough: the next write need not wait
+    before = clock.now
+    env.set({"b": 0.05})
+    assert source.timed[-1][2] == before
+
+
+def test_ramp_plan_writes_and_waits_nothing():
+    clock = FakeClock()
+    env, source = envelope(RecordingSource(clock=clock), clock=clock)
+    plan = env.ramp_plan({"a": 0.25, "b": -0.1})
+    assert plan == env.ramp_plan({"a": 0.25, "b": -0.1})
+    assert [step["a"] for step in plan] == pytest.approx([0.25 / 3, 0.5 / 3, 0.25])  # 3 steps: a needs 3
+    assert source.writes == [] and clock.sleeps == [] and env.volts == {"a": 0.0, "b": 0.0}
+
+
+_level = {"a": st.floats(-1.0, 1.0), "b": st.floats(-0.5, 4.0)}
+_move = st.tuples(
+    st.fixed_dictionaries({}, optional=_level),   # the channels a move sets, and where to
+    st.sampled_from([0.0, 0.0, 1e-4, 0.003, 0.02, 0.2]),  # what the caller does before the move, s
+)
+
+
+@settings(max_examples=150, deadline=None, database=None, suppress_health_check=[HealthCheck.too_slow])
+@given(moves=st.lists(_move, max_size=8), latency_s=st.sampled_from([0.0, 1e-4, 0.004]),
+       fail_at=st.none() | st.integers(0, 60), apply_failed=st.booleans(), silent=st.booleans())
+def test_no_sequence_of_moves_exceeds_any_channel_slew_rate(moves, latency_s, fail_at, apply_failed, silent):
+    clock = FakeClock()
+    source = RecordingSource(clock=clock, latency_s=latency_s, fail_after=fail_at, apply_failed=apply_failed,
+                             silent=silent)
+    env = OffsetEnvelope(source, LIMITS, sleep=clock.sleep, clock=clock)
+    try:
+        for targets, pause_s in moves:
+            clock.advance(pause_s)
+            env.set(targets)
+    except InstrumentError:
+        pass
+    clock.advance(0.001)
+    try:
+        env.return_to_zero()
+    except LeftBehindError:
+        pass
+    assert_within_slew(source.timed, LIMITS)
+    last = {"a": 0.0, "b": 0.0}
+    for channel, volts, _, _ in source.timed:
+        assert abs(volts - last[channel]) <= LIMITS[channel].max_step_volts + 1e-9
+        last[channel] = volts
 
 
 def test_return_to_zero_ramps_back_within_the_steps():
@@ -203,3 +318,106 @@ def test_positioner_refuses_a_move_beyond_a_limit_without_writing():
     with pytest.raises(LimitError):
         positioner.move_to((0.0, 0.0, 6.0))  # 1.2 V > 1 V
     assert source.writes == []
+
+
+# --- a silent or garbling instrument: ramped to zero by writes alone, then reported
+
+
+def test_a_silent_instrument_is_ramped_to_zero_by_writes_alone_then_named_as_unconfirmed():
+    clock = FakeClock()
+    env, source = envelope(RecordingSource(clock=clock), clock=clock)
+    env.set({"a": 0.3, "b": 0.1})
+    source.fail_after, source.silent = len(source.writes), True  # from now on every confirmed write fails
+    with pytest.raises(InstrumentError):
+        env.set({"a": 0.4})
+    before = len(source.writes)
+    with pytest.raises(LeftBehindError) as info:
+        env.return_to_zero()
+    assert source.volts == {"a": 0.0, "b": 0.0}  # it obeyed
+    blind = source.writes[before:]
+    assert not any(source.confirmed[before:])  # writes alone: nothing asks the instrument anything
+    # Each channel whose last write failed is first sent its last level again, then both are ramped together.
+    assert [v for ch, v in blind if ch == "a"] == pytest.approx([0.3, 0.2, 0.1, 0.0])  # the same steps ...
+    assert [v for ch, v in blind if ch == "b"] == pytest.approx([0.1, 0.2 / 3, 0.1 / 3, 0.0])
+    assert_within_slew(source.timed, LIMITS)  # ... and the same pacing
+    assert info.value.left == {"a": 0.0, "b": 0.0}
+    assert info.value.confirmed == {"a": 0.3, "b": 0.1} and info.value.sent_to_zero == {"a", "b"}
+    message = str(info.value)
+    assert "a at +0 V (sent by writes alone, not confirmed; last confirmed +0.3 V)" in message
+    assert "b at +0 V (sent by writes alone, not confirmed; last confirmed +0.1 V)" in message
+    assert message.endswith("Check that these outputs read 0 V, or set them to 0 V by hand, before touching the tip.")
+
+
+def test_after_a_return_by_writes_alone_a_second_return_reports_again_and_moves_nothing():
+    env, source = envelope(RecordingSource())
+    env.set({"a": 0.2})
+    source.fail_after, source.silent, source.fail_reads = len(source.writes), True, True
+    with pytest.raises(LeftBehindError):
+        env.return_to_zero()
+    writes = list(source.writes)
+    with pytest.raises(LeftBehindError, match=r"a at \+0 V \(sent by writes alone, not confirmed; last confirmed \+0\.2 V\)"):
+        env.return_to_zero()  # e.g. the microscope closing after the engine's own return
+    with pytest.raises(LimitError, match="not confirmed"):
+        env.set({"a": 0.1})
+    assert source.writes == writes
+
+
+def test_once_the_instrument_answers_again_its_setpoint_is_taken_and_the_return_confirmed():
+    env, source = envelope(RecordingSource())
+    env.set({"a": 0.2})
+    source.fail_after, source.silent = len(source.writes), True
+    with pytest.raises(LeftBehindError):
+        env.return_to_zero()
+    source.volts["a"] = 0.1  # say it took only part of the ramp
+    source.fail_after = None
+    env.return_to_zero()
+    assert source.volts["a"] == 0.0 and source.writes[-1] == ("a", 0.0) and source.confirmed[-1]
+
+
+def test_a_source_that_takes_no_write_at_all_is_named_at_its_last_confirmed_level():
+    env, source = envelope()
+    env.set({"a": 0.3})
+    source.fail_after = len(source.writes)  # writes alone fail too
+    with pytest.raises(LeftBehindError) as info:
+        env.return_to_zero()
+    assert info.value.left == {"a": 0.3} and info.value.sent_to_zero == set()
+    assert "a at +0.3 V (writes alone failed too)" in str(info.value)
+    assert str(info.value).endswith("Set these outputs to 0 V by hand before touching the tip.")
+
+
+def test_a_b2900_that_garbles_is_sent_the_ramp_to_zero_with_no_query_at_all():
+    no_error, lost = '+0,"No error"', InstrumentError("piezo_z: no reply to ':SYST:ERR?' within 300 ms")
+    transport = ScriptedTransport([
+        (":SOUR1:VOLT?", "+0.000000E+00"),  # connect
+        (":SOUR1:VOLT 1.000000E-02", None), (":SYST:ERR?", no_error),
+        (":SOUR1:VOLT 2.000000E-02", None), (":SYST:ERR?", "\x15#?garbage"),  # taken, or not
+        (":SOUR1:VOLT?", lost),  # return to zero: what is the setpoint?
+        (":SOUR1:VOLT 1.000000E-02", None), (":SYST:ERR?", lost),  # the last confirmed level, confirmed: no
+        (":SOUR1:VOLT 1.000000E-02", None), (":SYST:ERR?", lost),  # the channel alone: no
+        (":SOUR1:VOLT 1.000000E-02", None), (":SOUR1:VOLT 0.000000E+00", None),  # writes alone
+    ], name="piezo_z")
+    source = B2900Source(transport, {"1": 1.0})
+    env = OffsetEnvelope(source, {"1": ChannelLimits(-1.0, 1.0, 0.01, 1000.0)}, sleep=lambda s: None)
+    with pytest.raises(InstrumentError, match="garbled reply"):
+        env.set({"1": 0.02})
+    with pytest.raises(LeftBehindError, match=r"no reply to ':SYST:ERR\?'.*left behind: 1 at \+0 V \(sent by writes "
+                                              r"alone, not confirmed; last confirmed \+0\.01 V\)"):
+        env.return_to_zero()
+    transport.assert_done()
+
+
+@pytest.mark.parametrize("kind", ["timeout", "garbage"], ids=["silent", "garbling"])
+def test_a_silent_or_garbling_source_of_the_virtual_lab_ends_at_zero(lab, tmp_path, kind):
+    microscope = open_microscope(lab.station, audit_path=tmp_path / "audit.log")
+    microscope.positioner.move_to((0.4, -0.4, 1.0))
+    lab.inject(kind, "piezo_z", count=None)  # every query from now on: no reply, or garbage
+    with pytest.raises(InstrumentError):
+        microscope.positioner.move_to((0.4, -0.4, 1.5))
+    with pytest.raises(LeftBehindError) as info:
+        microscope.close()
+    assert info.value.sent_to_zero == {"piezo_z:1"} and set(info.value.left) == {"piezo_z:1"}
+    assert "piezo_z:1 at +0 V (sent by writes alone, not confirmed; last confirmed +0." in str(info.value)
+    for axis in lab.station.axes.values():
+        assert lab.output_volts(axis.instrument, axis.channel) == 0.0, axis.channel_id
+    z_writes = [v for _, v in voltage_writes(tmp_path / "audit.log")["piezo_z:1"]]
+    assert z_writes[-1] == 0.0 and max(abs(b - a) for a, b in zip(z_writes, z_writes[1:])) <= 0.01 + 1e-6
