@@ -159,7 +159,8 @@ def open_instruments(
             if inst.driver == "keysight_b2900":
                 source = B2900Source(transport, limit_volts, identity)
             else:
-                source = GenericSource(transport, inst.commands, limit_volts)
+                source = GenericSource(transport, inst.commands, limit_volts,
+                                       {a.channel: a.limits.resolution_volts for a in axes})
             source.configure()
             for a in axes:
                 routes[a.channel_id] = (source, a.channel)
