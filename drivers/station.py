@@ -3,12 +3,22 @@
 `load_station(path)` reads the YAML into frozen dataclasses and reports every wrong or missing field
 (`FILE: FIELD: reason`, one line each) in one StationError, before any instrument is touched. The
 annotated example is `profiles/station.example.yaml`.
+
+Every value is checked against what it may hold, so that a damaged file is refused here and never
+reaches an instrument: numbers must be finite, and the fields that set how long things take are
+bounded so that every move, and above all a return to zero, ends in bounded time:
+- `settle_s` 0 to SETTLE_MAX_S, `timeout_ms` 1 to TIMEOUT_MAX_MS, a generic DMM's `nplc` at most NPLC_MAX;
+- `max_slew_volts_per_s` and `max_step_volts` such that a move across the channel's whole range (min to
+  max, longer than any return to zero) takes at most RAMP_MAX_S of pacing and RAMP_WRITES_MAX writes;
+- a generic source's `set_volts` template must send text that reads back as the level checked, within
+  the channel's resolution (1/1000 of its max step), over the channel's whole range.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
+import re
 import string
 from dataclasses import dataclass
 from pathlib import Path
@@ -17,10 +27,10 @@ from typing import Any, Mapping
 
 import yaml
 
-from drivers import keysight_b2900, keysight_dmm, sr570
+from drivers import keysight_b2900, keysight_dmm, sr570, yamlfile
 from drivers.errors import StationError
 from drivers.safety import ChannelLimits
-from drivers.scpi_generic import DMM_FIELDS, SOURCE_FIELDS, DmmCommands, SourceCommands
+from drivers.scpi_generic import DMM_FIELDS, SOURCE_FIELDS, DmmCommands, SourceCommands, set_volts_problem
 
 __all__ = ["StationError", "StationConfig", "load_station", "parse_station"]
 
@@ -30,6 +40,22 @@ DEFAULT_VISA_BACKEND = "@py"
 DEFAULT_TIMEOUT_MS = 2000
 AXES = ("x", "y", "z")
 LIMIT_FIELDS = ("min_volts", "max_volts", "max_step_volts", "max_slew_volts_per_s", "settle_s")
+FILE_MAX_BYTES = 1 << 20
+"""A station file is a page of text; anything larger is not one."""
+SETTLE_MAX_S = 10.0
+"""The longest wait after a move: piezos settle in milliseconds, and a lift makes thousands of moves."""
+TIMEOUT_MAX_MS = 60_000
+"""The longest wait for a reply: a lost instrument costs a few of them on the way back to zero."""
+NPLC_MAX = 100.0
+"""The longest integration of a generic DMM, in power-line cycles (2 s at 50 Hz)."""
+RAMP_MAX_S = 120.0
+"""The longest a move across a channel's whole range may take at its slew: bounds every return to zero."""
+RAMP_WRITES_MAX = 50_000
+"""The most writes a move across a channel's whole range may take (about a minute at 1 ms a write)."""
+CHANNEL_NAME_MAX = 32
+_CHANNEL_NAME = re.compile(r"[!-~]{1,%d}" % CHANNEL_NAME_MAX)  # it goes into commands: no space, no line break
+TEMPLATE_NUMBER_MAX = 100
+"""The largest width or precision in a template's format spec (`{volts:.1000000000f}` would fill memory)."""
 
 
 @dataclass(frozen=True)
@@ -133,17 +159,27 @@ def load_station(path: str | Path) -> StationConfig:
     """Read and check a station file; StationError lists every problem as `FILE: FIELD: reason`."""
     path = Path(path)
     try:
+        if not path.exists():
+            raise StationError([f"{path}: no such station file"])
+        if not path.is_file():  # a FIFO or a device would hang the read, or never end it
+            raise StationError([f"{path}: not a regular file; give the path of a station YAML file"])
+        if path.stat().st_size > FILE_MAX_BYTES:
+            raise StationError([f"{path}: {path.stat().st_size} bytes, too large for a station file "
+                                f"(at most {FILE_MAX_BYTES} bytes)"])
         text = path.read_text()
-    except FileNotFoundError:
-        raise StationError([f"{path}: no such station file"]) from None
     except (OSError, UnicodeDecodeError) as exc:
         raise StationError([f"{path}: cannot be read ({exc.__class__.__name__})"]) from None
     try:
-        data = yaml.safe_load(text)
+        data = yamlfile.load(text)
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f"line {mark.line + 1}" if mark is not None else "YAML"
-        raise StationError([f"{path}: {where}: not valid YAML ({getattr(exc, 'problem', None) or exc})"]) from None
+        problem = " ".join(str(getattr(exc, "problem", None) or exc).split())  # one line, whatever PyYAML says
+        raise StationError([f"{path}: {where}: not valid YAML ({problem})"]) from None
+    except RecursionError:  # nested deeper than PyYAML's composer can follow
+        raise StationError([f"{path}: not valid YAML (nested too deep)"]) from None
+    except ValueError as exc:  # e.g. an integer of more digits than Python converts
+        raise StationError([f"{path}: not valid YAML ({' '.join(str(exc).split())})"]) from None
     return parse_station(data, str(path))
 
 
@@ -190,10 +226,17 @@ class _Reader:
                 self.problem(_join(field, key), "missing")
             return default
         value = data[key]
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
             self.problem(_join(field, key), f"must be a number, found {_kind(value)}")
             return None
-        return float(value)
+        try:
+            number = float(value)
+        except OverflowError:  # an integer beyond any float
+            number = math.inf
+        if not math.isfinite(number):
+            self.problem(_join(field, key), f"must be a finite number, found {_kind(value)}")
+            return None
+        return number
 
     # --- the sections
 
@@ -241,8 +284,9 @@ class _Reader:
                     self.problem(f"{field}.address", reason)
             expected_idn = self.text(entry, "expected_idn", field)
             timeout = self.number(entry, "timeout_ms", field, required=False, default=DEFAULT_TIMEOUT_MS)
-            if timeout is not None and not (1 <= timeout <= 600_000 and timeout == int(timeout)):
-                self.problem(f"{field}.timeout_ms", f"must be a whole number of ms between 1 and 600000, found {timeout:g}")
+            if timeout is not None and not (1 <= timeout <= TIMEOUT_MAX_MS and timeout == int(timeout)):
+                self.problem(f"{field}.timeout_ms",
+                             f"must be a whole number of ms between 1 and {TIMEOUT_MAX_MS}, found {timeout:g}")
             terminations = {}
             for key in ("read_termination", "write_termination"):
                 value = entry.get(key, "\n")
@@ -309,6 +353,7 @@ class _Reader:
             return {}
         result = {}
         used: dict[tuple[str, str], str] = {}
+        refused_templates: set[str] = set()  # one problem per instrument, not one per axis it carries
         for axis in AXES:
             field = f"axes.{axis}"
             if axis not in section:
@@ -337,6 +382,12 @@ class _Reader:
                 self.problem(f"{field}.angstrom_per_volt", "must not be 0")
                 apv = None
             limits = self.limits(entry, field, inst)
+            if inst is not None and inst.driver == "generic_scpi_source" and inst.commands is not None \
+                    and channel is not None and limits is not None and name not in refused_templates:
+                reason = set_volts_problem(inst.commands.set_volts, channel, limits)
+                if reason:
+                    self.problem(f"instruments.{name}.commands.set_volts", f"{reason} (axis {axis})")
+                    refused_templates.add(name)
             if None not in (name, channel, apv, limits):
                 result[axis] = AxisConfig(axis, name, channel, apv, limits)
         return result
@@ -350,8 +401,10 @@ class _Reader:
             if isinstance(value, bool) or value not in range(1, keysight_b2900.CHANNELS_MAX + 1):
                 self.problem(f"{field}.channel", f"a B2900 channel is 1 or 2, found {value!r}")
                 return None
-        elif isinstance(value, bool) or not isinstance(value, (int, str)) or str(value).strip() == "":
-            self.problem(f"{field}.channel", f"must be a channel number or name, found {_kind(value)}")
+        elif (isinstance(value, bool) or not isinstance(value, (int, str))
+              or (isinstance(value, int) and value.bit_length() > 64) or not _CHANNEL_NAME.fullmatch(str(value))):
+            self.problem(f"{field}.channel", f"must be a channel number or name (up to {CHANNEL_NAME_MAX} "
+                                             f"printable characters, no spaces), found {_kind(value)}")
             return None
         return str(value)
 
@@ -373,14 +426,28 @@ class _Reader:
             if value is not None and not value > 0:
                 self.problem(f"{field}.{key}", f"must be positive, found {value:g}")
                 ok = False
-        if settle is not None and settle < 0:
-            self.problem(f"{field}.settle_s", f"must not be negative, found {settle:g}")
+        if settle is not None and not 0 <= settle <= SETTLE_MAX_S:
+            self.problem(f"{field}.settle_s", f"must be between 0 and {SETTLE_MAX_S:g} s, found {settle:g}")
             ok = False
         if ok and inst is not None and inst.driver == "keysight_b2900":
             largest = keysight_b2900.VOLTAGE_RANGES_VOLTS[-1]
             if max(abs(lo), abs(hi)) > largest:
                 self.problem(f"{field}.max_volts" if abs(hi) >= abs(lo) else f"{field}.min_volts",
                              f"beyond the B2900's largest range, {largest:g} V")
+                ok = False
+        if ok:
+            width = hi - lo
+            if width / slew > RAMP_MAX_S:
+                self.problem(f"{field}.max_slew_volts_per_s",
+                             f"too slow: a move across the whole range ({width:g} V) would take {width / slew:.3g} s "
+                             f"at {slew:g} V/s, more than the {RAMP_MAX_S:g} s allowed (which bounds every move and every "
+                             f"return to zero); give at least {width / RAMP_MAX_S:.3g} V/s, or narrow the limits")
+                ok = False
+            if width / step > RAMP_WRITES_MAX:
+                self.problem(f"{field}.max_step_volts",
+                             f"too small: a move across the whole range ({width:g} V) would take {width / step:.3g} "
+                             f"writes, more than the {RAMP_WRITES_MAX} allowed; give at least {width / RAMP_WRITES_MAX:.3g} V, "
+                             "or narrow the limits")
                 ok = False
         if not ok:
             return None
@@ -407,9 +474,10 @@ class _Reader:
                     name = None
         preset = inst is not None and inst.driver == "keysight_dmm"
         nplc = self.number(entry, "nplc", field)
-        if nplc is not None and (nplc not in keysight_dmm.NPLC_CHOICES if preset else not nplc > 0):
+        if nplc is not None and (nplc not in keysight_dmm.NPLC_CHOICES if preset else not 0 < nplc <= NPLC_MAX):
             choices = ", ".join(f"{n:g}" for n in keysight_dmm.NPLC_CHOICES)
-            self.problem(f"{field}.nplc", f"{nplc:g} is not offered (choose one of {choices})" if preset else "must be positive")
+            self.problem(f"{field}.nplc", f"{nplc:g} is not offered (choose one of {choices})" if preset
+                         else f"must be positive and at most {NPLC_MAX:g} power-line cycles, found {nplc:g}")
             nplc = None
         range_volts: float | None = None
         range_ok = True
@@ -484,7 +552,10 @@ def _kind(value: Any) -> str:
         return "nothing"
     if isinstance(value, (dict, list)):
         return f"a {'mapping' if isinstance(value, dict) else 'list'}"
-    return repr(value)
+    if isinstance(value, int) and not isinstance(value, bool) and abs(value) > 10**30:
+        return f"an integer of about {int(value.bit_length() * math.log10(2)) + 1} digits"
+    text = repr(value)
+    return text if len(text) <= 80 else f"{text[:60]}... ({len(text)} characters)"
 
 
 def _address_problem(address: str) -> str | None:
@@ -503,6 +574,8 @@ _SAMPLE_VALUES = {"channel": "1", "volts": 0.0125, "nplc": "1", "range": "10"}
 def _template_problem(template: Any, allowed: set[str]) -> str | None:
     if not isinstance(template, str) or not template.strip():
         return f"must be a command string, found {_kind(template)}"
+    if any(ord(c) < 0x20 or ord(c) == 0x7F for c in template):
+        return "holds a control character (such as a line break), which would split it into other commands"
     try:
         names = {name for _, name, _, _ in string.Formatter().parse(template) if name is not None}
     except ValueError as exc:
@@ -511,6 +584,12 @@ def _template_problem(template: Any, allowed: set[str]) -> str | None:
     if unknown:
         fields = ", ".join("{" + f + "}" for f in sorted(allowed)) or "none"
         return f"unknown field {{{sorted(unknown)[0]}}} (fields here: {fields})"
+    for _, name, spec, _ in string.Formatter().parse(template):
+        if name is not None and spec:
+            if "{" in spec:
+                return f"a field inside the format of {{{name}}}; write the format out, e.g. {{volts:.6f}}"
+            if any(int(n) > TEMPLATE_NUMBER_MAX for n in re.findall(r"[0-9]+", spec)):
+                return f"the format of {{{name}}} has a width or precision above {TEMPLATE_NUMBER_MAX}"
     try:
         template.format(**_SAMPLE_VALUES)
     except (ValueError, TypeError, KeyError, IndexError) as exc:

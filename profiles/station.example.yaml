@@ -22,7 +22,7 @@ instruments:
     driver: keysight_b2900
     address: "TCPIP::192.168.10.21::5025::SOCKET"   # any VISA resource string (LAN socket, USB, GPIB)
     expected_idn: "B2962A"          # *IDN? at connect must contain this (case-insensitive)
-    timeout_ms: 2000                # optional, default 2000: a reply later than this is an error
+    timeout_ms: 2000                # optional, default 2000 (1 to 60000): a reply later than this is an error
     # read_termination: "\n"        # optional, default "\n"
     # write_termination: "\n"       # optional, default "\n"
   piezo_z:
@@ -37,7 +37,11 @@ instruments:
   # A generic source, for an instrument without a preset. Fields: {channel} and {volts} (a float:
   # give it a format, e.g. {volts:.6f}). setup is sent once at connect; output_on per channel after
   # its level is read; error_query (optional) is read after setup and after every write, until it
-  # answers code 0.
+  # answers code 0. The text set_volts sends must read back, as an instrument reads it, as the level
+  # the envelope checked, within the channel's resolution: 1/1000 of its max_step_volts (1e-5 V for
+  # 0.01 V steps). So {volts} needs digits enough ({volts:.6f}, not {volts:.1f}), and no text next to
+  # it may change the number (an exponent such as E3 after it, a digit before it, a suffix such as
+  # mV). It is checked at load over each channel's whole range, and again before every write.
   # aux_source:
   #   driver: generic_scpi_source
   #   address: "GPIB0::5::INSTR"
@@ -63,8 +67,15 @@ axes:
   # channel's limits. The safety envelope enforces them on every write:
   #   min_volts, max_volts   no voltage outside [min, max] is ever written (must include 0 V, the origin)
   #   max_step_volts         the largest change one write may make; longer moves are ramped ...
-  #   max_slew_volts_per_s   ... at no more than this rate
-  #   settle_s               optional, default 0: wait after a move before reading the current
+  #   max_slew_volts_per_s   ... at no more than this rate, within a move and across moves: before
+  #                          each write the envelope waits until the change since that channel's
+  #                          last write is within it. A move across the whole range (min to max) may
+  #                          take at most 120 s at this rate and at most 50000 writes, so that every
+  #                          return to zero ends soon
+  #   settle_s               optional, default 0, at most 10: wait after a move before reading the current
+  # If an instrument stops answering (or garbles its replies) on the way back to zero, its channels
+  # are still ramped to 0 V, in the same steps and pacing, by writes alone; the error then names
+  # them as sent to 0 V but not confirmed: check that they read 0 V before touching the tip.
   # One B2900 channel is 1 or 2 (B29x1 models have only channel 1). A voltage here moves the tip by
   # angstrom_per_volt * volts (negative if the offset moves the tip the other way).
   x:
