@@ -7,6 +7,7 @@ through pyvisa-py sockets and pyserial's socket:// URL, as it would reach real i
 from __future__ import annotations
 
 import contextlib
+import datetime as dt
 import re
 from pathlib import Path
 from typing import Any, Callable, Iterator
@@ -69,6 +70,22 @@ def voltage_writes_in_audit(path: Path) -> dict[str, list[float]]:
         match = _VOLTS_WRITE.match(command)
         if match:
             writes.setdefault(f"{instrument}:{match.group(1)}", []).append(float(match.group(2)))
+    return writes
+
+
+AUDIT_RESOLUTION_S = 1e-6
+"""The audit log's timestamps are ISO 8601 to the microsecond (drivers/audit.py)."""
+
+
+def timed_voltage_writes_in_audit(path: Path) -> dict[str, list[tuple[float, float]]]:
+    """Per channel (`instrument:channel`), (time in s, volts) of each voltage write in the audit log, in order."""
+    writes: dict[str, list[tuple[float, float]]] = {}
+    for line in Path(path).read_text().splitlines():
+        stamp, instrument, command = line.split("\t", 2)
+        match = _VOLTS_WRITE.match(command)
+        if match:
+            writes.setdefault(f"{instrument}:{match.group(1)}", []).append(
+                (dt.datetime.fromisoformat(stamp).timestamp(), float(match.group(2))))
     return writes
 
 
