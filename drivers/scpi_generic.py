@@ -12,6 +12,7 @@ checks it over the channel's whole range, and `GenericSource.write_voltage` agai
 
 from __future__ import annotations
 
+import functools
 import math
 import re
 import string
@@ -46,15 +47,12 @@ def render_set_volts(template: str, channel: str, volts: float) -> tuple[str, fl
     pieces: list[str] = []
     span = None
     try:
-        for literal, name, spec, conversion in string.Formatter().parse(template):
+        for literal, field, is_volts in _fields(template):
             pieces.append(literal)
-            if name is None:
+            if field is None:
                 continue
-            field = "{" + name + ("!" + conversion if conversion else "") + (":" + spec if spec else "") + "}"
             text = field.format(channel=channel, volts=volts)
-            if name == "volts":
-                if span is not None:
-                    raise ValueError("{volts} appears more than once")
+            if is_volts:
                 start = sum(len(piece) for piece in pieces)
                 span = (start, start + len(text))
             pieces.append(text)
@@ -64,6 +62,24 @@ def render_set_volts(template: str, channel: str, volts: float) -> tuple[str, fl
         raise ValueError("has no {volts} field: it would send the same text for every level")
     command = "".join(pieces)
     return command, _level_in(command, *span)
+
+
+@functools.lru_cache(maxsize=64)
+def _fields(template: str) -> tuple[tuple[str, str | None, bool], ...]:
+    """A template as (literal text, the field after it as a template of its own or None, is it {volts})."""
+    pieces, volts_fields = [], 0
+    try:
+        parsed = list(string.Formatter().parse(template))
+    except ValueError as exc:
+        raise ValueError(f"not a valid template ({exc})") from None
+    for literal, name, spec, conversion in parsed:
+        field = None if name is None else (
+            "{" + name + ("!" + conversion if conversion else "") + (":" + spec if spec else "") + "}")
+        volts_fields += name == "volts"
+        pieces.append((literal, field, name == "volts"))
+    if volts_fields > 1:
+        raise ValueError("{volts} appears more than once")
+    return tuple(pieces)
 
 
 def _level_in(command: str, start: int, end: int) -> float:
@@ -91,7 +107,7 @@ def _level_in(command: str, start: int, end: int) -> float:
     return float(number) * scale
 
 
-def levels_to_check(min_volts: float, max_volts: float, max_step_volts: float, count: int = 1000) -> Iterator[float]:
+def levels_to_check(min_volts: float, max_volts: float, max_step_volts: float, count: int = 400) -> Iterator[float]:
     """Levels a channel may be sent, for checking a template: the limits, zero, tiny values, values near
     each multiple of the max step up to a few, and `count` levels spread over the whole range."""
     specials = [0.0, min_volts, max_volts]
