@@ -278,7 +278,11 @@ class OffsetEnvelope:
         self.set({channel: 0.0 for channel in channels})
 
     def _zero_by_writes_alone(self, channels: list[str]) -> set[str]:
-        """Ramp `channels` to 0 V in the usual steps and pacing, with no query at all; those fully sent."""
+        """Ramp `channels` to 0 V in the usual steps and pacing, with no query at all; those fully sent.
+
+        Without the error query nothing waits for the instrument to take each write: one that is busy
+        rather than hung could run writes it buffered closer together than they were sent.
+        """
         failed: set[str] = set()
 
         def send(channel: str, level: float) -> None:
