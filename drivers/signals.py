@@ -5,9 +5,9 @@ dropped SSH connection's SIGHUP, Ctrl-\\'s SIGQUIT) must end with the offsets at
 
 - `stop_signals(on_signal)`: while it is active, each of them calls `on_signal(signum)` instead of
   killing the process, so the caller can finish the step in hand and stop safely;
-- `deferred()`: while it is active, none of them is delivered to this thread; they wait, and arrive
-  when it ends. The envelope's return to zero runs inside it, so that no signal handler can raise in
-  the middle of the ramp and leave a channel half way.
+- `deferred()`: while it is active, none of them reaches its handler or its default action; they wait,
+  and arrive when it ends. The envelope's return to zero runs inside it, so that no signal handler can
+  raise in the middle of the ramp and no default action can end the process with a channel half way.
 
 SIGKILL cannot be caught; the profile store is built so that it loses at most the episode in progress.
 """
@@ -56,14 +56,51 @@ def stop_signals(on_signal: Callable[[int], None]) -> Iterator[None]:
             signal.signal(signum, handler)
 
 
+_deferring = 0  # depth of nested `deferred()` blocks
+_pending: list[int] = []
+
+
 @contextlib.contextmanager
 def deferred() -> Iterator[None]:
-    """Hold back every stop signal from this thread while the block runs; pending ones arrive at its end."""
-    if not _main_thread():  # signals are delivered to the main thread only; nothing to hold back here
+    """Hold back every stop signal while the block runs; those that came arrive, in order, at its end.
+
+    A process-directed signal may be taken by any thread (torch and pyvisa start their own), so blocking
+    it in one thread's mask does not hold it back. Instead the block swaps in handlers that only note the
+    signal; at its end the previous handlers come back and each noted signal is delivered to them
+    (a Python handler is called, a default action is raised again). Handlers run in the main thread
+    only, so elsewhere there is nothing to hold back.
+    """
+    global _deferring
+    if not _main_thread():
         yield
         return
-    blocked = signal.pthread_sigmask(signal.SIG_BLOCK, STOP_SIGNALS)
+    if _deferring:
+        _deferring += 1
+        try:
+            yield
+        finally:
+            _deferring -= 1
+        return
+    previous = {}
+    _deferring = 1
     try:
+        for signum in STOP_SIGNALS:
+            handler = signal.getsignal(signum)
+            if handler is signal.SIG_IGN or handler is None:
+                continue
+            previous[signum] = signal.signal(signum, lambda number, frame: _pending.append(number))
         yield
     finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, blocked)
+        _deferring = 0
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
+        arrived, _pending[:] = list(_pending), []
+        for signum in arrived:
+            _deliver(signum, previous.get(signum))
+
+
+def _deliver(signum: int, handler) -> None:
+    if callable(handler):
+        handler(signum, None)
+    elif handler == signal.SIG_DFL:
+        signal.raise_signal(signum)

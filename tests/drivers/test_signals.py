@@ -69,3 +69,32 @@ def test_a_stop_signal_whose_handler_raises_cannot_cut_a_return_to_zero_short():
 def test_describe_names_the_signal():
     assert "SIGHUP" in signals.describe(signal.SIGHUP)
     assert "Ctrl-C" in signals.describe(signal.SIGINT)
+
+
+def test_a_signal_whose_default_action_ends_the_process_waits_for_the_deferred_block(tmp_path):
+    import subprocess
+    import sys
+
+    code = (
+        "import os, signal, time, torch\n"  # torch: other OS threads, any of which may take the signal
+        "from drivers import signals\n"
+        "with signals.deferred():\n"
+        "    os.kill(os.getpid(), signal.SIGTERM)\n"
+        "    time.sleep(0.2)\n"
+        "    print('inside', flush=True)\n"
+        "print('after', flush=True)\n"
+    )
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert result.stdout.split() == ["inside"]
+    assert result.returncode == -signal.SIGTERM
+
+
+def test_nested_deferred_blocks_deliver_once_at_the_outermost_end():
+    seen = []
+    with signals.stop_signals(seen.append):
+        with signals.deferred():
+            with signals.deferred():
+                os.kill(os.getpid(), signal.SIGHUP)
+            seen.append("inner ended")
+        seen.append("outer ended")
+    assert seen == ["inner ended", signal.SIGHUP, "outer ended"]
