@@ -12,6 +12,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from nanofab_cli.files import read_regular_file
 from nanofab_cli.store import TipMemory, TipStore, now_iso
 
 
@@ -47,9 +48,9 @@ def success_episode(memory: TipMemory, experiment: dict[str, Any]) -> dict[str, 
 
 
 def image_record(path: Path) -> dict[str, str]:
-    """The image's path and SHA-256."""
+    """The image's path and SHA-256; a FIFO or a device (/dev/zero) is refused before it is read."""
     try:
-        data = Path(path).read_bytes()
+        data = read_regular_file(Path(path), follow_links=True)
     except OSError as exc:
         raise DepositError(f"{path}: cannot read the image ({exc.strerror})") from None
     return {"path": str(Path(path).resolve()), "sha256": hashlib.sha256(data).hexdigest()}
