@@ -7,6 +7,7 @@ bond intact (the molecule is 11.5 Å long).
 
 from __future__ import annotations
 
+import math
 from dataclasses import asdict, dataclass
 from enum import Enum
 from typing import Any
@@ -14,13 +15,27 @@ from typing import Any
 DEFAULT_RUPTURE_FACTOR = 10.0
 DEFAULT_SUCCESS_HEIGHT_ANGSTROM = 14.0
 
+RUPTURE_FACTOR_RANGE = (2.0, 1000.0)
+"""A drop factor, so above 1; and within these bounds. Below 2 a drop is within a few standard deviations of
+a bonded junction's own noise (about 10 %, log-normal) and of its decay over one 0.1 Å step, so noise
+would end episodes as ruptures; `calibrate` never gives less than the default 10. A rupture drops
+the current by one to about three orders of magnitude (the paper: at least one; the simulated
+junction: two), and `calibrate` gives at most about 290 (noise 0.5, beyond which it refuses): a
+factor above 1000 would miss real ruptures and let episodes run on as if the bond held."""
+SUCCESS_HEIGHT_RANGE_ANGSTROM = (1.0, 50.0)
+"""The molecule is 11.5 Å long and the paper's success height 14 Å; beyond 50 Å no junction current is left."""
+MAX_BASELINE_CURRENT_AMPS = 1.0
+"""Far above any tunnelling current (nA); a bound that only refuses nonsense."""
+MAX_NOISE_FRACTION = 0.5
+"""`calibrate` refuses a junction noisier than this."""
+
 
 @dataclass(frozen=True)
 class Calibration:
     """A tip's calibration; without one, the defaults apply."""
 
     rupture_factor: float = DEFAULT_RUPTURE_FACTOR
-    """A step whose current falls by more than this factor is a rupture."""
+    """A step whose current falls by more than this factor is a rupture (RUPTURE_FACTOR_RANGE)."""
     success_height_angstrom: float = DEFAULT_SUCCESS_HEIGHT_ANGSTROM
     """z at or above which an intact bond is a success."""
     baseline_current_amps: float | None = None
@@ -31,19 +46,35 @@ class Calibration:
     """When `nanofab calibrate` measured it (ISO time), or None for the defaults."""
 
     def __post_init__(self) -> None:
-        if not self.rupture_factor > 1.0:
-            raise ValueError(f"rupture_factor must exceed 1, got {self.rupture_factor}")
-        if not self.success_height_angstrom > 0:
-            raise ValueError(f"success_height_angstrom must be positive, got {self.success_height_angstrom}")
-        if self.baseline_current_amps is not None and not self.baseline_current_amps > 0:
-            raise ValueError("baseline_current_amps must be positive")
+        low, high = RUPTURE_FACTOR_RANGE
+        _check("rupture_factor", self.rupture_factor, low, high,
+               "a drop factor: a rupture is a drop of the current by more than it")
+        low, high = SUCCESS_HEIGHT_RANGE_ANGSTROM
+        _check("success_height_angstrom", self.success_height_angstrom, low, high, "in Å")
+        if self.baseline_current_amps is not None:
+            _check("baseline_current_amps", self.baseline_current_amps, 0.0, MAX_BASELINE_CURRENT_AMPS,
+                   "the bonded current in A", low_open=True)
+        if self.noise_fraction is not None:
+            _check("noise_fraction", self.noise_fraction, 0.0, MAX_NOISE_FRACTION, "a relative standard deviation")
+        if self.measured_at is not None and not isinstance(self.measured_at, str):
+            raise ValueError(f"measured_at: must be a time (text), found {self.measured_at!r}")
 
     def as_dict(self) -> dict[str, Any]:
         return asdict(self)
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> "Calibration":
-        return cls(**{k: data[k] for k in cls.__dataclass_fields__ if k in data})
+        """The calibration a file holds; ValueError 'FIELD: problem' for an unknown field or a bad value.
+
+        Missing fields take the defaults; an unknown one is refused (a misspelt `rupture_factor` would
+        otherwise leave the default in force without a word)."""
+        if not isinstance(data, dict):
+            raise ValueError(f"must be a mapping of field: value, found {data!r:.40}")
+        names = list(cls.__dataclass_fields__)
+        for key in data:
+            if key not in names:
+                raise ValueError(f"{key}: not a field of a calibration (the fields are {', '.join(names)})")
+        return cls(**data)
 
     def bonded_at_origin(self, current_amps: float, reference_amps: float | None = None) -> bool:
         """Is the bond there, judged by the current at the origin against the bonded level?
@@ -55,6 +86,15 @@ class Calibration:
         if level is None:
             return current_amps > 0
         return current_amps >= level / self.rupture_factor**0.5
+
+
+def _check(name: str, value: Any, low: float, high: float, meaning: str, low_open: bool = False) -> None:
+    """ValueError 'NAME: ...' unless value is a finite number within [low, high] ((low, high] if low_open)."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise ValueError(f"{name}: must be a finite number ({meaning}), found {value!r:.40}")
+    if value < low or value > high or (low_open and value == low):
+        interval = f"{'(' if low_open else '['}{low:g}, {high:g}]"
+        raise ValueError(f"{name}: must lie in {interval} ({meaning}), found {value:g}")
 
 
 class StepOutcome(str, Enum):

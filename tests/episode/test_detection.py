@@ -40,3 +40,35 @@ def test_defaults_without_a_calibration():
 def test_nonsense_calibration_is_refused(field, value):
     with pytest.raises(ValueError, match=field):
         Calibration(**{field: value})
+
+
+@pytest.mark.parametrize(
+    "data, message",
+    [({"rupture_factor": "abc"}, "rupture_factor: must be a finite number"),
+     ({"rupture_factor": True}, "rupture_factor: must be a finite number"),
+     ({"rupture_factor": float("nan")}, "rupture_factor: must be a finite number"),
+     ({"rupture_factor": float("inf")}, "rupture_factor: must be a finite number"),
+     ({"rupture_factor": 0.5}, r"rupture_factor: must lie in \[2, 1000\]"),
+     ({"rupture_factor": 1.5}, r"rupture_factor: must lie in \[2, 1000\]"),
+     ({"rupture_factor": 5000}, r"rupture_factor: must lie in \[2, 1000\]"),
+     ({"success_height_angstrom": "14"}, "success_height_angstrom: must be a finite number"),
+     ({"success_height_angstrom": 1e308}, r"success_height_angstrom: must lie in \[1, 50\]"),
+     ({"baseline_current_amps": 0.0}, r"baseline_current_amps: must lie in \(0, 1\]"),
+     ({"baseline_current_amps": [1e-9]}, "baseline_current_amps: must be a finite number"),
+     ({"noise_fraction": -0.1}, r"noise_fraction: must lie in \[0, 0.5\]"),
+     ({"measured_at": 5}, "measured_at: must be a time"),
+     ({"rupture_facto": 30.0}, "rupture_facto: not a field of a calibration"),
+     ("oops", "must be a mapping"),
+     (None, "must be a mapping")],
+)
+def test_a_calibration_file_holding_nonsense_is_refused_naming_the_field(data, message):
+    with pytest.raises(ValueError, match=message):
+        Calibration.from_dict(data)
+
+
+@pytest.mark.parametrize("factor", [2, 10.0, 286.0, 1000])
+def test_rupture_factors_within_the_range_are_kept(factor):
+    from nanofab_cli.calibration import rupture_factor_for
+
+    assert Calibration.from_dict({"rupture_factor": factor}).rupture_factor == factor
+    assert 2 <= rupture_factor_for(0.5) <= 1000  # what calibrate gives at the noisiest junction it accepts
