@@ -5,37 +5,52 @@ A tip's memory lives in `<root>/tips/<TIP>/`. Every save writes a complete new *
 `calibration.yaml` beside them) and then switches the `CURRENT`
 pointer to it with one atomic rename, so a process killed at any moment (SIGKILL included) leaves
 the previous generation intact and current. The last few generations are kept: discarding an
-episode returns to the one before it, byte for byte.
+episode returns to the one before it, byte for byte. A save that fails (a full disk, a read-only
+disk, an I/O error) removes what it had written and leaves the previous generation current.
 
 Loading never runs code from a profile: weights load with `weights_only=True`, arrays with
-`allow_pickle=False`, metadata with `yaml.safe_load`, the episode log with `json`.
+`allow_pickle=False`, metadata with `drivers.yamlfile.load` (safe_load's rules), the episode log with
+`json` (profile_format.py: the files' bytes). What each file holds is checked once, as it is read
+(profile_schema.py); a file that is not what a profile may hold is refused with a ProfileError
+`FILE: FIELD: problem; what to do`, and nothing is written.
+
+Links. Nothing is written through a symbolic link: the tip's folder, its `lock`, `CURRENT`,
+`calibration.yaml`, a generation and a staging folder are refused if they are links (the message
+names the link), the lock is opened with O_NOFOLLOW and every file of a generation is created with
+O_EXCL. The profiles root and its `tips/` folder may be links: they are the operator's choice of
+where profiles live (`--profiles`), and inside them every file is protected as above.
 """
 
 from __future__ import annotations
 
 import datetime as _dt
+import errno
 import fcntl
-import json
 import logging
 import os
 import re
 import shutil
 import socket
+import stat
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-import torch
 import yaml
 
-from nanofab_cli.files import write_atomically, write_durably
+from drivers import yamlfile
+from nanofab_cli import profile_format, profile_schema
+from nanofab_cli.files import NotRegularFileError, read_regular_file, write_atomically, write_durably
+from nanofab_cli.profile_format import SchemaVersionError
+from nanofab_cli.profile_schema import SchemaError
 
 log = logging.getLogger(__name__)
 
 SCHEMA_VERSION = 1
 KEEP_GENERATIONS = 3
-TIP_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,63}$")
+TIP_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,63}")
+"""A tip name, matched whole (fullmatch): see check_tip_name."""
+GENERATION_NAME = re.compile(r"gen-[0-9]{1,12}")
 PROFILES_ENV = "NANOFAB_PROFILES"
 PRETRAINED_ENV = "NANOFAB_PRETRAINED"
 
@@ -43,7 +58,10 @@ _FILES = ("meta.yaml", "weights.pt", "experience.npz", "episodes.json")
 
 
 class ProfileError(RuntimeError):
-    """A profile that cannot be used; the message names the file and the problem. Nothing was written."""
+    """A profile that cannot be used, read or written; the message names the file and the problem.
+
+    Nothing that was saved before is lost: a refused load writes nothing, a failed save leaves the
+    previous generation current."""
 
 
 class TipInUseError(ProfileError):
@@ -55,9 +73,18 @@ def now_iso() -> str:
 
 
 def check_tip_name(tip: str) -> str:
-    if not TIP_NAME.match(tip or ""):
+    """`tip` if it is a valid tip name, else ValueError saying what one is.
+
+    A tip name is 1 to 64 characters from the ASCII letters, the digits 0-9, '_', '-' and '.', and
+    starts with a letter or a digit. It names a folder (tips/<TIP>/) on every filesystem, so it holds
+    no '/', no space and no control character (a trailing newline included: the whole name must
+    match), and it is never '.' or '..'. Every command that takes --tip comes through here
+    (TipStore.for_tip).
+    """
+    if not isinstance(tip, str) or not TIP_NAME.fullmatch(tip):
         raise ValueError(
-            f"invalid tip name {tip!r}: use letters, digits, '_', '-' or '.', starting with a letter or digit"
+            f"invalid tip name {tip!r}: use 1 to 64 letters, digits, '_', '-' or '.', "
+            "starting with a letter or digit"
         )
     return tip
 
@@ -95,41 +122,61 @@ class TipMemory:
         return None
 
 
-# -- (de)serialising the agent's state -----------------------------------------------------------
+# -- reading and writing single files ---------------------------------------------------------------
 
 
-def _weights_dict(state: dict[str, Any]) -> dict[str, torch.Tensor]:
-    from nanofab_cli.agent import network
-
-    out: dict[str, torch.Tensor] = {}
-    for prefix, flat in (("live", state["params"]), ("target", state["target_params"])):
-        for name, tensor in network.views(flat).items():
-            out[f"{prefix}.{name}"] = tensor.clone()
-    for name, tensor in state["adam"].items():
-        out[f"adam.{name}"] = tensor.clone()
-    out["episodes"] = state["episodes"].clone()
-    out["train_steps"] = state["train_steps"].clone()
-    out["generator"] = state["generator"].clone()
-    return out
+def _link_refused(path: Path) -> ProfileError:
+    return ProfileError(f"{path}: is a symbolic link; nanofab never reads or writes a profile through a link: "
+                        f"remove the link (rm '{path}') and run again")
 
 
-def _state_from_weights(weights: dict[str, torch.Tensor], experience: dict[str, np.ndarray], config: dict) -> dict:
-    from nanofab_cli.agent import network
+def _read(path: Path, remedy: str = "") -> bytes:
+    """A profile file's bytes, or ProfileError: missing, a link, not a regular file, unreadable."""
+    try:
+        return read_regular_file(path)
+    except FileNotFoundError:
+        raise ProfileError(f"{path}: missing; the profile is incomplete{_then(remedy)}") from None
+    except NotRegularFileError:
+        raise ProfileError(f"{path}: is not a regular file: remove it{_then(remedy)}") from None
+    except OSError as exc:
+        if exc.errno == errno.ELOOP:
+            raise _link_refused(path) from None
+        raise ProfileError(f"{path}: cannot be read ({exc.strerror or exc.__class__.__name__})") from None
 
-    def flat(prefix: str) -> torch.Tensor:
-        return torch.cat([weights[f"{prefix}.{name}"].reshape(weights[f"{prefix}.{name}"].shape[0], -1)
-                          for name, _ in network.LAYOUT], dim=1)
 
-    return {
-        "config": config,
-        "params": flat("live"),
-        "target_params": flat("target"),
-        "adam": {k.split(".", 1)[1]: v for k, v in weights.items() if k.startswith("adam.")},
-        "experience": {k: torch.from_numpy(np.array(v)) for k, v in experience.items()},
-        "episodes": weights["episodes"],
-        "train_steps": weights["train_steps"],
-        "generator": weights["generator"],
-    }
+def _then(remedy: str) -> str:
+    return f"; {remedy}" if remedy else ""
+
+
+def _damaged(path: Path, exc: SchemaError, remedy: str) -> ProfileError:
+    where = f"{exc.field}: " if exc.field else ""
+    return ProfileError(f"{path}: {where}{exc.problem}{_then(remedy)}")
+
+
+def _advice(exc: OSError) -> str:
+    """What the operator can do about a failed write."""
+    if exc.errno in (errno.ENOSPC, errno.EDQUOT):
+        return "free some space on the disk"
+    if exc.errno == errno.EROFS:
+        return "the disk is read-only: remount it writable or use another --profiles folder"
+    if exc.errno in (errno.EACCES, errno.EPERM):
+        return "check the permissions of the profile's folder"
+    if exc.errno == errno.EIO:
+        return "the disk reported an I/O error: check it"
+    return "check the disk and the profile's folder"
+
+
+def _reason(exc: OSError) -> str:
+    name = Path(exc.filename).name if exc.filename else ""
+    return f"{name + ': ' if name else ''}{exc.strerror or exc.__class__.__name__}"
+
+
+def _remove(path: Path) -> None:
+    """Remove a generation or staging folder; a link in their place is removed, never what it points to."""
+    if path.is_symlink() or path.is_file():
+        path.unlink(missing_ok=True)
+    else:
+        shutil.rmtree(path, ignore_errors=True)
 
 
 # -- the store -------------------------------------------------------------------------------------
@@ -141,41 +188,69 @@ class TipStore:
     def __init__(self, folder: Path, tip: str):
         self.tip = tip
         self.folder = Path(folder)
-        self._lock_file = None
+        self._lock_fd: int | None = None
 
     @classmethod
     def for_tip(cls, root: Path, tip: str) -> "TipStore":
         """The store of tip `tip` under the profiles root."""
         return cls(Path(root) / "tips" / check_tip_name(tip), tip)
 
+    def _check_links(self) -> None:
+        """Refuse a profile whose folder, CURRENT or calibration is a symbolic link, or whose folder is a file."""
+        if self.folder.is_symlink():
+            raise ProfileError(
+                f"{self.folder}: is a symbolic link; a tip's profile must be a real folder, so that nothing is "
+                f"written through a link: remove the link (to keep profiles elsewhere, point --profiles or "
+                f"${PROFILES_ENV} there)"
+            )
+        if self.folder.exists() and not self.folder.is_dir():
+            raise ProfileError(f"{self.folder}: is not a folder; move it away to start the tip's profile")
+        for name in ("CURRENT", "calibration.yaml"):
+            if (self.folder / name).is_symlink():
+                raise _link_refused(self.folder / name)
+
     # locking ----------------------------------------------------------------------------------
     def lock(self) -> None:
-        """Take the tip's lock for this process (released by the kernel even on SIGKILL)."""
+        """Take the tip's lock for this process (released by the kernel even on SIGKILL).
+
+        The lock file is opened with O_NOFOLLOW and must be a regular file with no other name (a hard
+        link), because taking the lock rewrites it with this process's name."""
+        self._check_links()
+        path = self.folder / "lock"
         try:
             self.folder.mkdir(parents=True, exist_ok=True)
-            handle = open(self.folder / "lock", "a+")
+            fd = os.open(path, os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW | os.O_NONBLOCK | os.O_CLOEXEC, 0o644)
         except OSError as exc:
+            if exc.errno == errno.ELOOP:
+                raise _link_refused(path) from None
             raise ProfileError(f"{self.folder}: cannot be written ({exc.strerror})") from None
         try:
-            fcntl.flock(handle.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            handle.seek(0)
-            holder = handle.read().strip() or "another process"
-            handle.close()
-            raise TipInUseError(
-                f"tip {self.tip} is in use ({holder}); wait for that lift to finish or stop it first"
-            ) from None
-        handle.seek(0)
-        handle.truncate()
-        handle.write(f"pid {os.getpid()} on {socket.gethostname()} since {now_iso()}\n")
-        handle.flush()
-        self._lock_file = handle
+            info = os.fstat(fd)
+            if not stat.S_ISREG(info.st_mode) or info.st_nlink != 1:
+                raise ProfileError(f"{path}: is not a plain file of this profile (a FIFO, a device or a hard link "
+                                   f"to another file); remove it and run again")
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                holder = os.pread(fd, 200, 0).decode("utf-8", "replace").strip() or "another process"
+                raise TipInUseError(
+                    f"tip {self.tip} is in use ({holder}); wait for that lift to finish or stop it first"
+                ) from None
+            try:
+                os.ftruncate(fd, 0)
+                os.pwrite(fd, f"pid {os.getpid()} on {socket.gethostname()} since {now_iso()}\n".encode(), 0)
+            except OSError as exc:
+                raise ProfileError(f"{path}: cannot be written ({exc.strerror}); {_advice(exc)}") from None
+        except BaseException:
+            os.close(fd)
+            raise
+        self._lock_fd = fd
 
     def unlock(self) -> None:
-        if self._lock_file is not None:
-            fcntl.flock(self._lock_file.fileno(), fcntl.LOCK_UN)
-            self._lock_file.close()
-            self._lock_file = None
+        if self._lock_fd is not None:
+            fcntl.flock(self._lock_fd, fcntl.LOCK_UN)
+            os.close(self._lock_fd)
+            self._lock_fd = None
 
     def __enter__(self) -> "TipStore":
         self.lock()
@@ -186,165 +261,203 @@ class TipStore:
 
     # reading ----------------------------------------------------------------------------------
     def exists(self) -> bool:
-        return (self.folder / "CURRENT").exists()
+        """Has the tip a saved memory? (A CURRENT that is a link counts: loading it says what is wrong.)"""
+        return os.path.lexists(self.folder / "CURRENT")
 
     def generations(self) -> list[Path]:
-        return sorted(self.folder.glob("gen-[0-9]*"), key=lambda p: int(p.name.split("-")[1]))
+        """The generation folders, oldest first (anything named gen-<digits>, for numbering the next one)."""
+        if not self.folder.is_dir():
+            return []
+        found = [p for p in self.folder.iterdir() if GENERATION_NAME.fullmatch(p.name)]
+        return sorted(found, key=lambda p: int(p.name.split("-")[1]))
 
     def current_generation(self) -> Path:
+        """The generation CURRENT names; ProfileError if it names none (or is a link, or not a file)."""
         pointer = self.folder / "CURRENT"
+        saved = [g.name for g in self.generations() if g.is_dir() and not g.is_symlink()]
+        remedy = (f"write the name of a saved generation ({', '.join(saved)}) into it" if saved
+                  else f"no generation is saved: move {self.folder} away to start the tip afresh")
+        raw = _read(pointer, remedy)
         try:
-            name = pointer.read_text().strip()
-        except OSError as exc:
-            raise ProfileError(f"{pointer}: cannot be read ({exc.strerror})") from None
-        if not re.fullmatch(r"gen-[0-9]+", name) or not (self.folder / name).is_dir():
-            raise ProfileError(f"{pointer}: points to {name!r}, which is not a saved generation of this profile")
-        return self.folder / name
+            name = raw.decode("ascii").strip()
+        except UnicodeDecodeError:
+            name = None
+        if name is None or not GENERATION_NAME.fullmatch(name):
+            found = raw[:24].decode("ascii", "backslashreplace")
+            raise ProfileError(f"{pointer}: does not hold the name of a generation (gen-NNNNNN), "
+                               f"found {found!r}; {remedy}")
+        generation = self.folder / name
+        if generation.is_symlink():
+            raise _link_refused(generation)
+        if not generation.is_dir():
+            raise ProfileError(f"{pointer}: points to {name!r}, which is not a saved generation of this profile; "
+                               f"{remedy}")
+        return generation
+
+    def _remedy(self, current: Path) -> str:
+        """What to do about a damaged current generation: name the earlier one that can be restored."""
+        number = int(current.name.split("-")[1])
+        earlier = [g for g in self.generations() if int(g.name.split("-")[1]) < number and g.is_dir()]
+        back = (f"restore the earlier generation by writing {earlier[-1].name} into {self.folder / 'CURRENT'} "
+                f"(nanofab keeps the last {KEEP_GENERATIONS}), or " if earlier else "")
+        return f"{back}move {self.folder} away to start the tip afresh"
 
     def load(self) -> TipMemory:
-        return load_generation(self.current_generation(), expected_tip=self.tip)
+        """The tip's current memory, every file checked; ProfileError names the file, the field and the remedy."""
+        self._check_links()
+        current = self.current_generation()
+        return load_generation(current, expected_tip=self.tip, remedy=self._remedy(current))
 
     # calibration: beside the generations, so that replacing the agent's memory keeps it --------
     def load_calibration(self) -> dict[str, Any] | None:
+        """The tip's calibration (the fields of detection.Calibration), checked; None if it has none."""
+        from nanofab_cli.episode.detection import Calibration  # detection imports nothing of nanofab's
+
+        self._check_links()
         path = self.folder / "calibration.yaml"
-        if not path.exists():
+        if not os.path.lexists(path):
             return None
+        remedy = f"correct it, or measure it again with nanofab calibrate --tip {self.tip}"
         try:
-            data = yaml.safe_load(path.read_text())
-        except (OSError, UnicodeDecodeError, yaml.YAMLError) as exc:
-            raise ProfileError(f"{path}: not readable ({exc.__class__.__name__})") from None
-        if not isinstance(data, dict) or data.get("schema_version") != SCHEMA_VERSION:
-            raise ProfileError(f"{path}: not a calibration of schema_version {SCHEMA_VERSION}")
-        return data.get("calibration")
+            data = yamlfile.load(_read(path).decode("utf-8"))
+        except (UnicodeDecodeError, yaml.YAMLError, RecursionError) as exc:
+            raise ProfileError(f"{path}: not readable YAML ({exc.__class__.__name__}); {remedy}") from None
+        if not isinstance(data, dict) or data.get("schema_version") != SCHEMA_VERSION \
+                or not profile_schema.is_int(data["schema_version"]):
+            raise ProfileError(f"{path}: not a calibration of schema_version {SCHEMA_VERSION}; {remedy}")
+        unknown = sorted(str(k) for k in data if k not in ("schema_version", "tip", "calibration"))
+        if unknown:
+            raise ProfileError(f"{path}: {unknown[0]}: not a field of a calibration file; {remedy}")
+        try:
+            Calibration.from_dict(data.get("calibration"))
+        except ValueError as exc:
+            raise ProfileError(f"{path}: calibration.{exc}; {remedy}") from None
+        return data["calibration"]
 
     def save_calibration(self, calibration: dict[str, Any]) -> Path:
-        self.folder.mkdir(parents=True, exist_ok=True)
+        """Write the calibration atomically (checked as load_calibration checks it); the previous one stays on failure."""
+        from nanofab_cli.episode.detection import Calibration
+
+        Calibration.from_dict(calibration)  # never write what would be refused when read
+        self._check_links()
         path = self.folder / "calibration.yaml"
-        text = yaml.safe_dump({"schema_version": SCHEMA_VERSION, "tip": self.tip, "calibration": calibration},
-                              sort_keys=False)
-        write_atomically(path, text.encode())
+        document = {"schema_version": SCHEMA_VERSION, "tip": self.tip, "calibration": calibration}
+        try:
+            self.folder.mkdir(parents=True, exist_ok=True)
+            write_atomically(path, profile_format.dump_yaml(document))
+        except OSError as exc:
+            kept = "the previous calibration is kept" if path.exists() else "no calibration was stored"
+            raise ProfileError(f"{path}: not saved ({_reason(exc)}); {kept}: {_advice(exc)} and run again") from None
         return path
 
     # writing ----------------------------------------------------------------------------------
+    def _current_name(self) -> str | None:
+        try:
+            return self.current_generation().name
+        except ProfileError:
+            return None
+
+    def _not_saved(self, generation: Path, exc: OSError, previous: str | None) -> ProfileError:
+        kept = f"{previous} is still the tip's memory" if previous else "the tip has no saved memory yet"
+        return ProfileError(f"{generation}: not saved ({_reason(exc)}); {kept}: {_advice(exc)} and run again")
+
     def save(self, memory: TipMemory) -> Path:
-        """Write a complete new generation and make it current atomically."""
-        self.folder.mkdir(parents=True, exist_ok=True)
+        """Write a complete new generation and make it current atomically.
+
+        Any failure to write (ENOSPC, EDQUOT, EROFS, EIO, permissions) is a ProfileError naming the file
+        and the reason; what was written of the new generation is removed and the previous one stays current."""
+        # Serialised first: a failure here leaves the disk untouched.
+        files = profile_format.encode_generation(memory, SCHEMA_VERSION, saved=now_iso())
+        self._check_links()
+        previous = self._current_name()
+        try:
+            self.folder.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise self._not_saved(self.folder, exc, previous) from None
         existing = self.generations()
         seq = int(existing[-1].name.split("-")[1]) + 1 if existing else 1
         final = self.folder / f"gen-{seq:06d}"
         staging = self.folder / f".staging-{seq:06d}-{os.getpid()}"
-        if staging.exists():
-            shutil.rmtree(staging)
-        staging.mkdir()
-        write_generation(staging, memory)
-        _fsync_dir(staging)
-        os.rename(staging, final)
-        write_atomically(self.folder / "CURRENT", (final.name + "\n").encode())
-        _fsync_dir(self.folder)
+        if staging.is_symlink():
+            raise _link_refused(staging)
+        try:
+            if staging.exists():
+                shutil.rmtree(staging)  # left by an earlier process that had this pid
+            staging.mkdir()
+            for name, data in files.items():
+                write_durably(staging / name, data)
+            _fsync_dir(staging)
+            os.rename(staging, final)
+        except OSError as exc:
+            shutil.rmtree(staging, ignore_errors=True)
+            raise self._not_saved(final, exc, previous) from None
+        try:
+            write_atomically(self.folder / "CURRENT", (final.name + "\n").encode())
+        except OSError as exc:
+            shutil.rmtree(final, ignore_errors=True)  # CURRENT still names the previous generation
+            raise self._not_saved(final, exc, previous) from None
+        try:
+            _fsync_dir(self.folder)
+        except OSError as exc:  # CURRENT names the new generation already: it is saved, perhaps not durably
+            log.warning("%s: saved, but the switch to it may not survive a power cut (%s)", final, _reason(exc))
         for old in self.generations()[:-KEEP_GENERATIONS]:
-            shutil.rmtree(old, ignore_errors=True)
+            _remove(old)
         for stale in self.folder.glob(".staging-*"):
-            shutil.rmtree(stale, ignore_errors=True)
+            _remove(stale)
         return final
 
     def step_back(self) -> TipMemory:
         """Make the generation before the current one current again, and return it."""
+        self._check_links()
         current = self.current_generation()
         older = [g for g in self.generations() if int(g.name.split("-")[1]) < int(current.name.split("-")[1])]
         if not older:
             raise ProfileError(f"{self.folder}: no earlier generation to return to")
         previous = older[-1]
-        memory = load_generation(previous, expected_tip=self.tip)
-        write_atomically(self.folder / "CURRENT", (previous.name + "\n").encode())
-        shutil.rmtree(current, ignore_errors=True)
+        if previous.is_symlink():
+            raise _link_refused(previous)
+        memory = load_generation(previous, expected_tip=self.tip, remedy=f"move {self.folder} away to start the tip afresh")
+        try:
+            write_atomically(self.folder / "CURRENT", (previous.name + "\n").encode())
+        except OSError as exc:
+            raise ProfileError(f"{self.folder / 'CURRENT'}: not switched back ({_reason(exc)}); {current.name} is "
+                               f"still the tip's memory: {_advice(exc)} and run again") from None
+        _remove(current)
         return memory
 
 
-def write_generation(folder: Path, memory: TipMemory) -> None:
-    """The four files of one generation."""
-    state = memory.agent_state
-    experience = {k: v.numpy() for k, v in state["experience"].items()}
-    meta = {
-        "schema_version": SCHEMA_VERSION,
-        "tip": memory.tip,
-        "created": memory.created,
-        "saved": now_iso(),
-        "origin": memory.origin,
-        "agent_config": dict(state["config"]),
-        "experiments": memory.experiments,
-        "episodes_in_memory": int(state["episodes"].max()) if state["episodes"].numel() else 0,
-    }
-    write_durably(folder / "meta.yaml", yaml.safe_dump(meta, sort_keys=False).encode())
-    with open(folder / "weights.pt", "wb") as f:
-        torch.save(_weights_dict(state), f)
-        f.flush()
-        os.fsync(f.fileno())
-    with open(folder / "experience.npz", "wb") as f:
-        ruptures, successes = _terminal_positions(experience)
-        np.savez(f, **experience, rupture_positions_angstrom=ruptures, success_positions_angstrom=successes)
-        f.flush()
-        os.fsync(f.fileno())
-    write_durably(folder / "episodes.json", json.dumps(memory.episodes).encode())
+def load_generation(folder: Path, expected_tip: str | None = None, remedy: str = "") -> TipMemory:
+    """Read one generation, every file checked against what it may hold (profile_format, profile_schema).
 
-
-def _terminal_positions(experience: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
-    """This tip's rupture and success positions (Å) of run 0, for a reader of the profile (the agent derives
-    its own); those inherited from a pretrained memory are not this tip's and are left out."""
-    from nanofab_cli.agent import lattice
-
-    data, size = experience["data"], experience["size"]
-    if data.shape[0] == 0 or data.shape[1] == 0:
-        return np.zeros((0, 3)), np.zeros((0, 3))
-    inherited = int(experience["inherited"][0]) if "inherited" in experience else 0
-    rows = data[0, inherited : int(size[0])]
-    terminal = rows[:, 8] > 0
-    s2 = rows[:, 5:8] * np.asarray(lattice.STEP_ANGSTROM)
-    return s2[terminal & (rows[:, 4] < 0)], s2[terminal & (rows[:, 4] > 0)]
-
-
-def load_generation(folder: Path, expected_tip: str | None = None) -> TipMemory:
-    """Read one generation, checking every file; ProfileError names the file and the problem."""
+    ProfileError says `FILE: FIELD: problem; remedy`; nothing is written."""
+    folder = Path(folder)
+    if folder.is_symlink():
+        raise _link_refused(folder)
     for name in _FILES:
-        if not (folder / name).is_file():
-            raise ProfileError(f"{folder / name}: missing; the profile is incomplete")
-    meta_path = folder / "meta.yaml"
-    try:
-        meta = yaml.safe_load(meta_path.read_text())
-    except (OSError, UnicodeDecodeError, yaml.YAMLError) as exc:
-        raise ProfileError(f"{meta_path}: not readable metadata ({exc.__class__.__name__})") from None
-    if not isinstance(meta, dict) or "schema_version" not in meta:
-        raise ProfileError(f"{meta_path}: no schema_version; not a nanofab profile")
-    if meta["schema_version"] != SCHEMA_VERSION:
-        raise ProfileError(
-            f"{meta_path}: schema_version {meta['schema_version']!r} is not the one this nanofab reads "
-            f"({SCHEMA_VERSION}); use a matching nanofab version"
-        )
-    for key in ("tip", "agent_config", "experiments"):
-        if key not in meta:
-            raise ProfileError(f"{meta_path}: field {key!r} is missing")
-    try:
-        weights = torch.load(folder / "weights.pt", weights_only=True)
-    except Exception as exc:  # torch raises many types for a damaged file
-        raise ProfileError(f"{folder / 'weights.pt'}: damaged ({exc.__class__.__name__}: {str(exc)[:80]})") from None
-    try:
-        with np.load(folder / "experience.npz", allow_pickle=False) as npz:
-            experience = {k: npz[k] for k in ("data", "priority", "size", "max_priority", "inherited") if k in npz}
-    except Exception as exc:
-        raise ProfileError(f"{folder / 'experience.npz'}: damaged ({exc.__class__.__name__})") from None
-    try:
-        episodes = json.loads((folder / "episodes.json").read_text())
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise ProfileError(f"{folder / 'episodes.json'}: damaged ({exc.__class__.__name__})") from None
-    try:
-        state = _state_from_weights(weights, experience, meta["agent_config"])
-    except (KeyError, RuntimeError, ValueError) as exc:
-        raise ProfileError(f"{folder / 'weights.pt'}: not the weights of this agent ({exc})") from None
+        if not os.path.lexists(folder / name):
+            raise ProfileError(f"{folder / name}: missing; the profile is incomplete{_then(remedy)}")
+    decoders = {
+        "meta.yaml": lambda raw: profile_format.decode_meta(raw, SCHEMA_VERSION),
+        "weights.pt": profile_format.decode_weights,
+        "experience.npz": profile_format.decode_experience,
+        "episodes.json": profile_format.decode_episodes,
+    }
+    decoded = {}
+    for name in _FILES:  # meta.yaml first: a profile of another schema version is not read further
+        path = folder / name
+        try:
+            decoded[name] = decoders[name](_read(path, remedy))
+        except SchemaVersionError as exc:
+            raise ProfileError(f"{path}: {exc.problem}") from None
+        except SchemaError as exc:
+            raise _damaged(path, exc, remedy) from None
+    meta = decoded["meta.yaml"]
     return TipMemory(
         tip=expected_tip or meta["tip"],
-        agent_state=state,
-        episodes=episodes,
+        agent_state=profile_format.agent_state(decoded["weights.pt"], decoded["experience.npz"], meta["agent_config"]),
+        episodes=decoded["episodes.json"],
         experiments=list(meta["experiments"] or []),
-        created=meta.get("created", now_iso()),
+        created=meta.get("created") or now_iso(),
         origin=meta.get("origin", "fresh"),
     )
 
@@ -354,20 +467,30 @@ def load_pretrained() -> TipMemory:
     store = TipStore(pretrained_path(), "pretrained")
     if not store.exists():
         raise ProfileError(f"{store.folder}: no pretrained agent found there (set {PRETRAINED_ENV} or regenerate it)")
-    return load_generation(store.current_generation())
+    remedy = (f"restore the shipped agent (git checkout -- profiles/pretrained), or point ${PRETRAINED_ENV} "
+              "at one made by nanofab simulate --save-agent")
+    return load_generation(store.current_generation(), remedy=remedy)
 
 
 def save_pretrained(folder: Path, memory: TipMemory) -> None:
-    """Write `memory` as the pretrained agent in `folder` (one generation, same layout as a tip)."""
+    """Write `memory` as the pretrained agent in `folder` (one generation, same layout as a tip).
+
+    The earlier agent there is removed only once the new one is current: a failed save keeps it."""
     store = TipStore(folder, "pretrained")
+    saved = store.save(memory)
     for old in store.generations():
-        shutil.rmtree(old)
-    store.save(memory)
+        if old != saved:
+            _remove(old)
 
 
 def _fsync_dir(path: Path) -> None:
-    fd = os.open(path, os.O_RDONLY)
+    try:
+        fd = os.open(path, os.O_RDONLY | os.O_DIRECTORY)
+    except OSError as exc:
+        raise OSError(exc.errno, exc.strerror, str(path)) from None
     try:
         os.fsync(fd)
+    except OSError as exc:
+        raise OSError(exc.errno, exc.strerror, str(path)) from None
     finally:
         os.close(fd)
