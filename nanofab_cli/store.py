@@ -15,9 +15,10 @@ Loading never runs code from a profile: weights load with `weights_only=True`, a
 `FILE: FIELD: problem; what to do`, and nothing is written.
 
 Links. Nothing is written through a symbolic link: the tip's folder, its `lock`, `CURRENT`,
-`calibration.yaml`, a generation and a staging folder are refused if they are links (the message
-names the link), the lock is opened with O_NOFOLLOW and every file of a generation is created with
-O_EXCL. The profiles root and its `tips/` folder may be links: they are the operator's choice of
+`calibration.yaml`, the run logs (`audit.log`, `calibrate.log`, `runs/`), a generation and a staging
+folder are refused if they are links (the message names the link), the lock is opened with
+O_NOFOLLOW, every file of a generation is created with O_EXCL and every profile file is read with
+O_NOFOLLOW. The profiles root and its `tips/` folder may be links: they are the operator's choice of
 where profiles live (`--profiles`), and inside them every file is protected as above.
 """
 
@@ -55,6 +56,10 @@ PROFILES_ENV = "NANOFAB_PROFILES"
 PRETRAINED_ENV = "NANOFAB_PRETRAINED"
 
 _FILES = ("meta.yaml", "weights.pt", "experience.npz", "episodes.json")
+_NEVER_LINKS = ("CURRENT", "calibration.yaml", "audit.log", "calibrate.log", "runs")
+"""Entries of a tip's folder refused as links. The last three are written by others (the drivers' audit
+log, session.run_log, `calibrate`) with a plain open that follows links: the store refuses them when it
+takes the lock, before a command opens them."""
 
 
 class ProfileError(RuntimeError):
@@ -196,7 +201,7 @@ class TipStore:
         return cls(Path(root) / "tips" / check_tip_name(tip), tip)
 
     def _check_links(self) -> None:
-        """Refuse a profile whose folder, CURRENT or calibration is a symbolic link, or whose folder is a file."""
+        """Refuse a profile whose folder or one of _NEVER_LINKS is a symbolic link, or whose folder is a file."""
         if self.folder.is_symlink():
             raise ProfileError(
                 f"{self.folder}: is a symbolic link; a tip's profile must be a real folder, so that nothing is "
@@ -205,7 +210,7 @@ class TipStore:
             )
         if self.folder.exists() and not self.folder.is_dir():
             raise ProfileError(f"{self.folder}: is not a folder; move it away to start the tip's profile")
-        for name in ("CURRENT", "calibration.yaml"):
+        for name in _NEVER_LINKS:
             if (self.folder / name).is_symlink():
                 raise _link_refused(self.folder / name)
 

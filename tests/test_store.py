@@ -223,6 +223,18 @@ def test_current_calibration_and_generation_links_are_refused(tmp_path):
     assert (store.folder / "calibration.yaml").is_symlink()
 
 
+@pytest.mark.parametrize("name", ["audit.log", "calibrate.log", "runs"])
+def test_run_logs_that_are_links_are_refused_when_the_lock_is_taken(tmp_path, name):
+    store = TipStore.for_tip(tmp_path, "D")
+    store.folder.mkdir(parents=True)
+    victim = tmp_path / "victim"
+    victim.write_text("precious data\n")
+    (store.folder / name).symlink_to(victim)
+    with pytest.raises(ProfileError, match=rf"tips/D/{name}: is a symbolic link"):
+        store.lock()
+    assert victim.read_text() == "precious data\n"
+
+
 def test_a_staging_folder_that_is_a_link_is_refused_and_left_alone(tmp_path):
     store = TipStore.for_tip(tmp_path, "D")
     store.save(memory_with_experience())
