@@ -27,6 +27,18 @@ _WHY = {"SIGINT": "interrupted (Ctrl-C)", "SIGTERM": "terminated (SIGTERM)",
         "SIGHUP": "the terminal or connection was closed (SIGHUP)", "SIGQUIT": "quit (SIGQUIT)"}
 
 
+class Stopped(BaseException):
+    """A stop signal ended the work at a point where stopping is safe; `signum` says which.
+
+    A BaseException, like KeyboardInterrupt, so that no `except Exception` on its way takes it for an
+    instrument's error; and not a KeyboardInterrupt, which click's prompt would turn into an abort.
+    """
+
+    def __init__(self, signum: int):
+        super().__init__(describe(signum))
+        self.signum = signum
+
+
 def describe(signum: int) -> str:
     """What a stop signal means, in words, e.g. 'terminated (SIGTERM)'."""
     name = signal.Signals(signum).name
@@ -41,7 +53,9 @@ def _main_thread() -> bool:
 def stop_signals(on_signal: Callable[[int], None]) -> Iterator[None]:
     """Route every stop signal to `on_signal(signum)` while the block runs; the previous handlers after it.
 
-    Outside the main thread (where Python cannot install handlers) it does nothing.
+    A signal the process was started ignoring stays ignored: `nohup` asks for a run that outlives its
+    terminal's SIGHUP, and a shell starts background commands with SIGINT ignored (CPython itself leaves
+    an ignored SIGINT alone). Outside the main thread (where Python cannot install handlers) it does nothing.
     """
     if not _main_thread():
         yield
@@ -49,6 +63,8 @@ def stop_signals(on_signal: Callable[[int], None]) -> Iterator[None]:
     previous = {}
     try:
         for signum in STOP_SIGNALS:
+            if signal.getsignal(signum) is signal.SIG_IGN:
+                continue
             previous[signum] = signal.signal(signum, lambda number, frame: on_signal(number))
         yield
     finally:

@@ -1,11 +1,22 @@
 import os
 import signal
 
+import pytest
+
 from drivers import signals
 from drivers.safety import ChannelLimits, OffsetEnvelope
 
 
-def test_every_catchable_stop_signal_is_routed_to_the_callback_and_the_old_handler_comes_back():
+@pytest.fixture
+def default_dispositions():
+    """Every stop signal at its default, whatever this test process inherited (a background shell ignores SIGINT)."""
+    before = {s: signal.signal(s, signal.SIG_DFL) for s in signals.STOP_SIGNALS}
+    yield
+    for signum, handler in before.items():
+        signal.signal(signum, handler)
+
+
+def test_every_catchable_stop_signal_is_routed_to_the_callback_and_the_old_handler_comes_back(default_dispositions):
     seen = []
     before = {s: signal.getsignal(s) for s in signals.STOP_SIGNALS}
     with signals.stop_signals(seen.append):
@@ -13,6 +24,18 @@ def test_every_catchable_stop_signal_is_routed_to_the_callback_and_the_old_handl
             os.kill(os.getpid(), signum)
     assert seen == [signal.SIGINT, signal.SIGTERM, signal.SIGHUP, signal.SIGQUIT]
     assert {s: signal.getsignal(s) for s in signals.STOP_SIGNALS} == before
+
+
+def test_a_signal_the_process_ignores_stays_ignored(default_dispositions):
+    """`nohup` ignores SIGHUP so that a run outlives its terminal; stop_signals must not undo that."""
+    seen = []
+    signal.signal(signal.SIGHUP, signal.SIG_IGN)
+    with signals.stop_signals(seen.append):
+        assert signal.getsignal(signal.SIGHUP) is signal.SIG_IGN
+        os.kill(os.getpid(), signal.SIGHUP)
+        os.kill(os.getpid(), signal.SIGTERM)
+    assert seen == [signal.SIGTERM]
+    assert signal.getsignal(signal.SIGHUP) is signal.SIG_IGN
 
 
 def test_a_signal_during_a_deferred_block_arrives_only_after_it():
