@@ -4,21 +4,31 @@ APPROACH -> EPISODE -> RUPTURE | SUCCESS -> RESET -> TRAIN -> APPROACH ... -> DO
 STOPPED reachable from every working state. The engine talks to the microscope only through the
 driver Protocols, to the agent only through its library API, and to the profile only through the store.
 
-Interrupts: the first request (Ctrl-C) lets the step in hand finish, returns the tip to the origin and
-pauses; the episode in progress is abandoned (the agent returns to its last saved state). A second
-request raises KeyboardInterrupt in the caller's signal handler, which ends here in a safe stop.
+Interrupts: the first Ctrl-C lets the step in hand finish, returns the tip to the origin and pauses; the
+episode in progress is abandoned (the agent returns to its last saved state). A second Ctrl-C, or any
+other stop signal (SIGTERM, SIGHUP, SIGQUIT), asks for a stop: the step in hand finishes, the episode in
+progress is abandoned, the tip returns to the origin and the run ends STOPPED, everything saved kept.
+Requests are honoured at checkpoints (between steps, between approach readings, after a save), never
+in the middle of a move or of an instrument's reply; only a wait where nothing moves (the operator's
+answer) is cut short at once.
+
+What is reported as finished is what is saved: an episode's "episode" event, which the display prints
+and the summary counts, comes after the store has saved it.
 """
 
 from __future__ import annotations
 
+import contextlib
 import logging
+import signal
 import time
 from dataclasses import dataclass, field
-from typing import Any, Callable, Protocol
+from typing import Any, Callable, Iterator, Protocol
 
 import torch
 
 from drivers.factory import Microscope
+from drivers.signals import Stopped, deferred, describe
 from nanofab_cli.agent import Agent, lattice
 from nanofab_cli.agent.dyna import RUPTURE_REWARD, STEP_REWARD, SUCCESS_REWARD
 from nanofab_cli.episode.detection import Calibration, StepOutcome, classify_step
@@ -45,17 +55,53 @@ class Operator(Protocol):
 
 @dataclass
 class Interrupts:
-    """Counts operator interrupts (Ctrl-C); the CLI's signal handler increments it."""
+    """What the operator and the signals asked for: a pause (Ctrl-C once) or a stop (everything else).
+
+    The CLI routes every stop signal (drivers.signals.stop_signals) to `on_signal`; the engine takes
+    the requests at its checkpoints.
+    """
 
     count: int = 0
+    """Pause requests not yet taken."""
+    stop_signal: int | None = None
+    """The first stop signal received, once a stop is asked for."""
+    _waiting: bool = field(default=False, repr=False)
 
     def request(self) -> None:
+        """Pause at the next checkpoint."""
         self.count += 1
 
+    def request_stop(self, signum: int) -> None:
+        """Stop at the next checkpoint; at once if the engine is waiting for the operator."""
+        if self.stop_signal is None:
+            self.stop_signal = signum
+        if self._waiting:
+            self._waiting = False
+            raise Stopped(self.stop_signal)
+
+    def on_signal(self, signum: int) -> None:
+        """A signal handler's work: a first Ctrl-C asks for a pause; a second one, or any other stop signal, a stop."""
+        if signum == signal.SIGINT and self.count == 0 and self.stop_signal is None and not self._waiting:
+            self.request()
+        else:
+            self.request_stop(signum)
+
     def take(self) -> bool:
+        """Whether a pause was asked for (and forget the request)."""
         pending = self.count > 0
         self.count = 0
         return pending
+
+    @contextlib.contextmanager
+    def waiting(self) -> Iterator[None]:
+        """Around a wait in which nothing moves: a stop asked for before or during it ends it (Stopped)."""
+        if self.stop_signal is not None:
+            raise Stopped(self.stop_signal)
+        self._waiting = True
+        try:
+            yield
+        finally:
+            self._waiting = False
 
 
 @dataclass
@@ -73,8 +119,11 @@ class LiftSummary:
     experiment: int
     outcome: str  # "success", "limit", "stopped"
     episodes: int
+    """The experiment's episodes that are saved in the tip's profile (the one in progress at a stop is not)."""
     reason: str = ""
     episode_records: list[dict[str, Any]] = field(default_factory=list)
+    stop_signal: int | None = None
+    """The signal that stopped the run, if one did."""
 
 
 class LiftEngine:
@@ -147,20 +196,34 @@ class LiftEngine:
         try:
             while self.state not in TERMINAL:
                 handlers[self.state]()
-        except KeyboardInterrupt:
-            self._emit("message", text="second interrupt: stopping now, safely")
-            self.stop_reason = "stopped by a second interrupt"
-            self._abandon_episode()
-            self.state = State.STOPPED
-            self._emit("state")
+        except (KeyboardInterrupt, Stopped):
+            # KeyboardInterrupt: a Ctrl-C where no handler of the CLI's catches it (the engine as a library).
+            self._stop()
         finally:
             self.microscope.positioner.return_to_origin()
         experiment = self.memory.experiments[-1] if self.memory.experiments else {"number": 0, "state": "none"}
         outcome = {"success": "success", "limit": "limit"}.get(experiment["state"], "stopped")
         records = [e for e in self.memory.episodes if e["experiment"] == experiment["number"]]
-        return LiftSummary(self.memory.tip, experiment["number"], outcome, len(records), self.stop_reason, records)
+        signum = self.interrupts.stop_signal if outcome == "stopped" else None
+        return LiftSummary(self.memory.tip, experiment["number"], outcome, len(records), self.stop_reason, records,
+                           stop_signal=signum)
+
+    def _stop(self) -> None:
+        """The safe stop: the episode in progress abandoned, the tip at the origin, what is saved kept."""
+        signum = self.interrupts.stop_signal
+        self.stop_reason = f"stopped: {describe(signum)}" if signum is not None else "stopped by an interrupt"
+        self._abandon_episode()
+        self.state = State.STOPPED  # from any state, mid-transition included: no table check to fail here
+        try:
+            self._emit("state")
+        finally:
+            self.microscope.positioner.return_to_origin()
 
     def _pause_if_requested(self) -> bool:
+        """The checkpoint: stop or pause if asked to; True if the engine left its state."""
+        if self.interrupts.stop_signal is not None:
+            self._stop()
+            return True
         if self.interrupts.take():
             self.pause_reason = "interrupted by the operator"
             self.microscope.positioner.return_to_origin()
@@ -235,8 +298,9 @@ class LiftEngine:
                 return
 
     def _finish_episode(self, outcome: StepOutcome, final_position) -> None:
+        """The episode's record, kept with the episode until TRAIN saves it (and only then reported)."""
         episode = self._episode
-        record = {
+        episode["record"] = {
             "experiment": episode["experiment"],
             "episode": episode["episode"],
             "tip_episode": episode["tip_episode"],
@@ -248,12 +312,10 @@ class LiftEngine:
             "duration_s": round(time.monotonic() - episode["t0"], 3),
             "trajectory": episode["trajectory"],
         }
-        self.memory.episodes.append(record)
-        self._emit("episode", record=record)
 
     def _abandon_episode(self) -> None:
-        """Forget an episode that did not end: the agent returns to its last saved state."""
-        if self._episode is not None and self.state in (State.EPISODE, State.PAUSED, State.STOPPED):
+        """Forget an episode that is not saved: the agent returns to its last saved state."""
+        if self._episode is not None:
             self.agent.load_state_dict(self.memory.agent_state)
         self._episode = None
 
@@ -267,29 +329,54 @@ class LiftEngine:
     def _train(self) -> None:
         self.agent.end_episode()
         self.agent.train()
-        record = self.memory.episodes[-1]
+        record = self._episode["record"]
         experiment = self.experiment
         finished = record["outcome"] == "success" or record["episode"] >= self.max_episodes
-        if finished:
-            experiment["state"] = "success" if record["outcome"] == "success" else "limit"
-            experiment["ended"] = now_iso()
-            experiment["n"] = record["episode"] if record["outcome"] == "success" else None
         if record["episode"] in VALUE_SNAPSHOT_EPISODES or finished:
             record["value_snapshot_params"] = [round(v, 7) for v in self.agent.params[0].tolist()]
-        self.memory.agent_state = self.agent.state_dict()
-        self.store.save(self.memory)
-        self._episode = None
+        self._save_episode(record, finished)
         if finished:
             self._go(State.DONE)
         elif not self._pause_if_requested():
             self._go(State.APPROACH)
 
+    def _save_episode(self, record: dict[str, Any], finished: bool) -> None:
+        """Save the episode and the trained agent as one generation; then, and only then, report the episode.
+
+        If the save does not happen (an interrupt, a full disk), the memory is as it was before the
+        episode, so that the summary counts what the profile holds and a resume runs the episode again.
+        """
+        experiment = self.experiment
+        before = (dict(experiment), self.memory.agent_state)
+        if finished:
+            experiment["state"] = "success" if record["outcome"] == "success" else "limit"
+            experiment["ended"] = now_iso()
+            experiment["n"] = record["episode"] if record["outcome"] == "success" else None
+        self.memory.episodes.append(record)
+        self.memory.agent_state = self.agent.state_dict()
+        saved = False
+        try:
+            with deferred():  # no signal's exception can come between the save and knowing it happened
+                self.store.save(self.memory)
+                saved = True
+        finally:
+            if saved:
+                self._episode = None
+                self._emit("episode", record=record)
+            else:
+                self.memory.episodes.pop()
+                experiment.clear()
+                experiment.update(before[0])
+                self.memory.agent_state = before[1]
+
     def _paused(self) -> None:
         self.microscope.positioner.return_to_origin()
+        self.interrupts.take()  # a Ctrl-C on the way here asks for the pause we are in
         last = self.memory.episodes[-1] if self.memory.episodes else None
         if last is not None and last["experiment"] != self.experiment["number"]:
             last = None
-        choice = self.operator.choose(self.pause_reason, last)
+        with self.interrupts.waiting():  # the tip is at the origin: a stop signal need not wait for the answer
+            choice = self.operator.choose(self.pause_reason, last)
         if choice == "resume":
             self._go(State.APPROACH)
         elif choice == "discard" and last is not None:

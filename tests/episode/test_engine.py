@@ -1,7 +1,9 @@
 """The lift engine on the simulated microscope, with scripted operators."""
 
 import copy
+import signal
 
+import pytest
 import torch
 
 from drivers.factory import SimulatedStation, open_microscope
@@ -120,3 +122,146 @@ def test_the_episode_limit_ends_the_experiment_as_an_agent_failure(tmp_path):
     summary = engine.run()
     assert summary.outcome == "limit" and summary.episodes == 2
     assert store.load().experiments[-1]["state"] == "limit"
+
+
+# --- stop signals: taken at the next checkpoint, or at once while the operator is asked
+
+
+def test_a_stop_signal_mid_episode_lets_the_step_in_hand_finish_then_stops_at_the_origin(tmp_path):
+    interrupts = Interrupts()
+    steps, asked_at = [], []
+
+    def observer(event):
+        if event.kind == "step":
+            steps.append((event.data["episode"], event.data["step"]))
+            if event.data["episode"] == 2 and event.data["step"] == 3:
+                interrupts.on_signal(signal.SIGTERM)
+                asked_at.append(steps[-1])
+
+    operator = Scripted()
+    engine, store, microscope = make_engine(tmp_path, operator, interrupts, tip_strength=1.0, observers=[observer])
+    summary = engine.run()
+    assert summary.outcome == "stopped" and summary.stop_signal == signal.SIGTERM
+    assert "SIGTERM" in summary.reason
+    assert steps[-1] == asked_at[0]  # no step after the one in hand
+    assert operator.asked == []  # a stop, not a pause
+    assert microscope.positioner.position() == (0.0, 0.0, 0.0)
+    saved = store.load()
+    assert [e["episode"] for e in saved.episodes] == [1] and summary.episodes == 1
+    assert int(engine.agent.experience.size[0]) == saved.episodes[0]["steps"]  # episode 2 forgotten
+
+
+def test_two_ctrl_c_before_the_checkpoint_stop_without_asking(tmp_path):
+    interrupts = Interrupts()
+
+    def observer(event):
+        if event.kind == "step" and event.data["episode"] == 1 and event.data["step"] == 2:
+            interrupts.on_signal(signal.SIGINT)
+            interrupts.on_signal(signal.SIGINT)
+
+    operator = Scripted()
+    engine, store, microscope = make_engine(tmp_path, operator, interrupts, observers=[observer])
+    summary = engine.run()
+    assert summary.outcome == "stopped" and summary.stop_signal == signal.SIGINT
+    assert operator.asked == [] and summary.episodes == 0 and store.load().episodes == []
+
+
+class SignalledWhileAsked:
+    """An operator at whose prompt a signal arrives (the handler runs while the prompt waits)."""
+
+    def __init__(self, interrupts, signum):
+        self.interrupts, self.signum, self.asked = interrupts, signum, 0
+
+    def choose(self, reason, last_episode):
+        self.asked += 1
+        self.interrupts.on_signal(self.signum)
+        return "resume"  # never reached: the signal ends the wait
+
+
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM, signal.SIGHUP], ids=lambda s: s.name)
+def test_a_stop_signal_at_the_operators_prompt_stops_at_once(tmp_path, signum):
+    interrupts = Interrupts()
+
+    def observer(event):
+        if event.kind == "step" and event.data["episode"] == 2 and event.data["step"] == 1:
+            interrupts.on_signal(signal.SIGINT)  # the first Ctrl-C: a pause
+
+    operator = SignalledWhileAsked(interrupts, signum)
+    engine, store, microscope = make_engine(tmp_path, operator, interrupts, tip_strength=1.0, observers=[observer])
+    summary = engine.run()
+    assert operator.asked == 1
+    assert summary.outcome == "stopped" and summary.stop_signal == signum
+    assert microscope.positioner.position() == (0.0, 0.0, 0.0)
+    assert summary.episodes == len(store.load().episodes) == 1
+
+
+def test_a_stop_signal_while_training_keeps_the_finished_episode(tmp_path):
+    interrupts = Interrupts()
+    printed = []
+    engine, store, microscope = make_engine(tmp_path, Scripted(), interrupts, tip_strength=1.0,
+                                            observers=[episode_lines(printed)])
+    train = engine.agent.train
+
+    def train_then_signal():
+        train()
+        if int(engine.agent.episodes[0]) == 2:
+            interrupts.on_signal(signal.SIGTERM)
+
+    engine.agent.train = train_then_signal
+    summary = engine.run()
+    saved = store.load()
+    assert summary.outcome == "stopped"
+    assert [e["episode"] for e in saved.episodes] == [1, 2] == printed
+    assert summary.episodes == 2
+
+
+# --- what is printed as finished is what is saved
+
+
+def episode_lines(printed):
+    """An observer collecting the episodes the display would print as finished."""
+
+    def observe(event):
+        if event.kind == "episode":
+            printed.append(event.data["record"]["episode"])
+
+    return observe
+
+
+class InterruptedSave(TipStore):
+    """A store whose save is interrupted (Ctrl-C without the CLI's handler) when it would save episode `at`."""
+
+    def __init__(self, folder, tip, at):
+        super().__init__(folder, tip)
+        self.at = at
+
+    def save(self, memory):
+        if len(memory.episodes) == self.at:
+            raise KeyboardInterrupt
+        return super().save(memory)
+
+
+@pytest.mark.parametrize("where", ["train", "save"])
+def test_an_interrupt_between_the_end_of_an_episode_and_its_save_neither_saves_nor_reports_it(tmp_path, where):
+    printed = []
+    engine, store, microscope = make_engine(tmp_path, Scripted(), tip_strength=1.0, observers=[episode_lines(printed)])
+    if where == "save":
+        engine.store = InterruptedSave(store.folder, "T", at=3)
+    else:
+        train = engine.agent.train
+
+        def interrupted_train():
+            if int(engine.agent.episodes[0]) == 3:
+                raise KeyboardInterrupt
+            train()
+
+        engine.agent.train = interrupted_train
+    summary = engine.run()
+    saved = store.load()
+    assert summary.outcome == "stopped"
+    assert [e["episode"] for e in saved.episodes] == [1, 2]
+    assert summary.episodes == len(saved.episodes) == len(summary.episode_records)
+    assert printed == [1, 2]
+    assert engine.memory.episodes == saved.episodes  # a resume starts at episode 3 again
+    assert int(engine.agent.episodes[0]) == 2  # and the agent is back at its saved state
+    assert microscope.positioner.position() == (0.0, 0.0, 0.0)
