@@ -2,25 +2,32 @@
 
 from __future__ import annotations
 
-import signal
 import sys
 from pathlib import Path
 
 import click
 
 from nanofab_cli.cli.console import LiftDisplay, console, fail, lift_summary_table
+from nanofab_cli.cli.stopping import end, quiet_observer, quietly, silence_terminal, stopped_line
 
 
 class TerminalOperator:
     """Asks at the terminal what to do after a pause."""
 
     def choose(self, reason, last_episode):
-        console.print(f"[bold]paused[/bold]: {reason}. The tip is at the origin and everything is saved.")
-        choices = ["resume", "quit"] + (["discard"] if last_episode else [])
-        if last_episode:
-            console.print(f"  discard = forget episode {last_episode['episode']} ({last_episode['outcome']} after "
-                          f"{last_episode['steps']} steps), e.g. because the tip apex changed")
-        return click.prompt("resume, discard or quit?", type=click.Choice(choices), default="resume")
+        try:
+            console.print(f"[bold]paused[/bold]: {reason}. The tip is at the origin and everything is saved "
+                          "(Ctrl-C again: stop).")
+            choices = ["resume", "quit"] + (["discard"] if last_episode else [])
+            if last_episode:
+                console.print(f"  discard = forget episode {last_episode['episode']} ({last_episode['outcome']} "
+                              f"after {last_episode['steps']} steps), e.g. because the tip apex changed")
+            return click.prompt("resume, discard or quit?", type=click.Choice(choices), default="resume")
+        except click.exceptions.Abort:  # end of input (Ctrl-D, a closed stdin): nobody to answer
+            return "quit"
+        except OSError:  # the terminal is gone
+            silence_terminal()
+            return "quit"
 
 
 class ScriptOperator:
@@ -30,7 +37,7 @@ class ScriptOperator:
         self.on_pause = on_pause
 
     def choose(self, reason, last_episode):
-        console.print(f"paused: {reason}; no terminal to ask, so: {self.on_pause}")
+        quietly(lambda: console.print(f"paused: {reason}; no terminal to ask, so: {self.on_pause}", markup=False))
         return self.on_pause
 
 
@@ -59,6 +66,7 @@ def lift(tip, agent, replace_memory, profiles_root, station, trajectory, tip_str
          log_path, dry_run, on_pause) -> None:
     """Lift one molecule out of the layer with the tip's agent (one experiment of several episodes)."""
     from drivers.errors import DriverError
+    from drivers.signals import stop_signals
     from drivers.simulated.corridor import TrajectoryError
     from nanofab_cli.episode import session
     from nanofab_cli.episode.engine import Interrupts
@@ -82,23 +90,26 @@ def lift(tip, agent, replace_memory, profiles_root, station, trajectory, tip_str
         fail(str(exc))
     for note in opened.notes:
         console.print(note)
+    # From here on every stop signal (Ctrl-C, SIGTERM, SIGHUP, SIGQUIT) is a request the engine takes at
+    # its next checkpoint; none ends the process where it stands. They stay routed so until the exit:
+    # one that comes after the run has ended changes nothing.
     interrupts = Interrupts()
-
-    def on_sigint(signum, frame):
-        interrupts.request()
-        if interrupts.count >= 2:
-            raise KeyboardInterrupt
-        console.print("\ninterrupt: finishing the step in hand, then back to the origin (Ctrl-C again to stop now)")
-
-    previous = signal.signal(signal.SIGINT, on_sigint)
     operator = TerminalOperator() if interactive else ScriptOperator(on_pause)
     display = LiftDisplay(tip, max_episodes, live=console.is_terminal)
-    try:
-        with display:
-            summary = session.run_lift(request, opened, target, operator, interrupts, [display.update])
-    except DriverError as exc:
-        fail(f"{exc} (the profile of tip {tip} is intact)", code=3)
-    finally:
-        signal.signal(signal.SIGINT, previous)
-    console.print(lift_summary_table(summary))
-    sys.exit({"success": 0, "limit": 1}.get(summary.outcome, 3))
+    with stop_signals(interrupts.on_signal):
+        quietly(display.__enter__)
+        try:
+            summary = session.run_lift(request, opened, target, operator, interrupts, [quiet_observer(display.update)])
+        except DriverError as exc:
+            summary, problem = None, f"nanofab: error: {exc} (the profile of tip {tip} is intact)"
+        finally:
+            quietly(display.__exit__, None, None, None)
+        if summary is None:
+            end(problem, code=3)
+        quietly(lambda: console.print(lift_summary_table(summary)))
+        line = None
+        if summary.stop_signal is not None:
+            kept = ("a dry run: the memory of the tip is left as it was" if dry_run
+                    else f"tip {tip}'s profile is saved; run the same command to resume")
+            line = stopped_line(summary.stop_signal, f"the tip is at the origin and {kept}")
+        end(line, {"success": 0, "limit": 1}.get(summary.outcome, 3))

@@ -122,3 +122,55 @@ def test_bad_input_is_one_line_and_exit_2(tmp_path, args, fragment):
 def test_an_unwritable_profiles_root_is_one_line(tmp_path):
     (tmp_path / "afile").write_text("not a folder")
     one_error_line(nanofab("lift", "--tip", "D", "--profiles", str(tmp_path / "afile" / "root")), "cannot be written")
+
+
+def _start_lift(tmp_path, tip, *extra, preexec_fn=None):
+    log = tmp_path / f"{tip}.jsonl"
+    command = [sys.executable, "-m", "nanofab_cli", "lift", "--tip", tip, "--agent", "fresh", "--profiles",
+               str(tmp_path), "--seed", "1", "--log", str(log), *extra]
+    process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                               stdin=subprocess.DEVNULL, preexec_fn=preexec_fn)
+    return process, log
+
+
+def _wait_for_episode(process, log, episode):
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline:
+        assert process.poll() is None, process.communicate()
+        lines = log.read_text().splitlines()[:-1] if log.exists() else []  # the last may be half written
+        if lines and json.loads(lines[-1])["episode"] >= episode:
+            return
+        time.sleep(0.02)
+    pytest.fail(f"the lift did not get to episode {episode}")
+
+
+def test_after_sigterm_the_episodes_printed_are_the_episodes_saved(tmp_path):
+    process, log = _start_lift(tmp_path, "S")
+    try:
+        _wait_for_episode(process, log, 4)
+        process.send_signal(signal.SIGTERM)
+        out, err = process.communicate(timeout=60)
+    finally:
+        if process.poll() is None:
+            process.kill()
+    assert process.returncode == 3, err
+    assert err.strip().startswith("nanofab: stopped: terminated (SIGTERM)"), err
+    saved = TipStore.for_tip(tmp_path, "S").load().episodes
+    printed = [line for line in out.splitlines() if line.startswith("experiment 1 episode ")]
+    assert [int(line.split()[3].rstrip(":")) for line in printed] == [e["episode"] for e in saved]
+    assert f"│ stopped │ {len(saved)} " in out  # the summary's count of episodes
+
+
+def test_a_lift_started_with_sighup_ignored_as_by_nohup_outlives_its_terminal(tmp_path):
+    process, log = _start_lift(tmp_path, "N", "--max-episodes", "3",
+                               preexec_fn=lambda: signal.signal(signal.SIGHUP, signal.SIG_IGN))
+    try:
+        _wait_for_episode(process, log, 2)
+        process.send_signal(signal.SIGHUP)
+        out, err = process.communicate(timeout=120)
+    finally:
+        if process.poll() is None:
+            process.kill()
+    assert process.returncode in (0, 1), err  # the experiment ran to its end
+    assert err == ""
+    assert TipStore.for_tip(tmp_path, "N").load().experiments[-1]["state"] in ("success", "limit")
