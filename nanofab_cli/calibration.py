@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Callable
 
 import numpy as np
 
@@ -33,11 +34,19 @@ def rupture_factor_for(noise_fraction: float) -> float:
     return max(DEFAULT_RUPTURE_FACTOR, math.exp(NOISE_MARGIN_SIGMAS * math.sqrt(2.0) * noise_fraction))
 
 
-def measure(microscope: Microscope, readings: int = 200) -> CalibrationReport:
-    """Zero the offsets, read the bonded current at the origin `readings` times, check setpoints read back."""
+def measure(microscope: Microscope, readings: int = 200, checkpoint: Callable[[], None] = lambda: None
+            ) -> CalibrationReport:
+    """Zero the offsets, read the bonded current at the origin `readings` times, check setpoints read back.
+
+    `checkpoint` is called after every reading and every move, where stopping is safe (never in the
+    middle of a move or of an instrument's reply); it raises to stop, and the offsets go back to zero.
+    """
     positioner, readout = microscope.positioner, microscope.readout
     positioner.return_to_origin()
-    currents = np.array([readout.read_current() for _ in range(readings)], dtype=float)
+    currents = np.empty(readings)
+    for i in range(readings):
+        currents[i] = readout.read_current()
+        checkpoint()
     if not np.all(np.isfinite(currents)) or np.any(currents <= 0):
         raise CalibrationError("the current at the origin is not positive; check the bias, the amplifier and the bond")
     baseline = float(np.median(currents))
@@ -50,6 +59,7 @@ def measure(microscope: Microscope, readings: int = 200) -> CalibrationReport:
             positioner.move_to(target)
             back = positioner.read_back()
             worst = max(worst, max(abs(a - b) for a, b in zip(target, back)))
+            checkpoint()
     finally:
         positioner.return_to_origin()
     if worst > READBACK_TOLERANCE_ANGSTROM:

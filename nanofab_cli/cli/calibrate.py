@@ -7,6 +7,7 @@ from pathlib import Path
 import click
 
 from nanofab_cli.cli.console import calibration_table, console, fail
+from nanofab_cli.cli.stopping import end, quietly, stopped_line
 
 
 @click.command()
@@ -23,28 +24,44 @@ def calibrate(tip, station, profiles_root, readings, seed, dry_run) -> None:
     """Connect, check identities and limits, zero the offsets, and calibrate the tip at the origin."""
     from drivers.errors import DriverError
     from drivers.factory import SimulatedStation, open_microscope
+    from drivers.signals import Stopped, deferred, stop_signals
     from nanofab_cli.calibration import CalibrationError, measure
     from nanofab_cli.episode.session import run_log
     from nanofab_cli.store import ProfileError, TipStore
 
-    try:
-        store = TipStore.for_tip(profiles_root, tip)
-        target = SimulatedStation(seed=seed) if station is None else _load_station(station)
-        if station is None:
-            console.print(f"calibrate: on the simulated microscope (no --station given; seed {seed})")
-        with store:
-            audit = store.folder / "audit.log"
-            with run_log(None if station is None else store.folder / "calibrate.log"), \
-                    open_microscope(target, **({} if station is None else {"audit_path": audit, "dry_run": dry_run})) as m:
-                report = measure(m, readings)
-            if dry_run:
-                console.print("dry run: nothing was sent and nothing is stored")
-                return
-            path = store.save_calibration(report.calibration.as_dict())
-    except (ValueError, ProfileError, DriverError, CalibrationError) as exc:
-        fail(str(exc))
-    console.print(calibration_table(tip, report))
-    console.print(f"stored in {path}", soft_wrap=True)  # a path broken over lines cannot be copied
+    # Every stop signal (Ctrl-C, SIGTERM, SIGHUP, SIGQUIT) is noted and taken at the next checkpoint, after
+    # a reading or a move; the microscope's close then ramps the offsets to zero and nothing is stored.
+    received: list[int] = []
+
+    def checkpoint() -> None:
+        if received:
+            raise Stopped(received[0])
+
+    with stop_signals(received.append):  # until the exit: a signal after the calibration is stored changes nothing
+        try:
+            store = TipStore.for_tip(profiles_root, tip)
+            target = SimulatedStation(seed=seed) if station is None else _load_station(station)
+            if station is None:
+                quietly(lambda: console.print(f"calibrate: on the simulated microscope (no --station given; seed {seed})"))
+            with store:
+                audit = store.folder / "audit.log"
+                with run_log(None if station is None else store.folder / "calibrate.log"), \
+                        open_microscope(target, **({} if station is None else {"audit_path": audit, "dry_run": dry_run})) as m:
+                    checkpoint()
+                    report = measure(m, readings, checkpoint)
+                if dry_run:
+                    quietly(lambda: console.print("dry run: nothing was sent and nothing is stored"))
+                    return
+                with deferred():  # a signal comes before the calibration is stored, and stops it, or after
+                    checkpoint()
+                    path = store.save_calibration(report.calibration.as_dict())
+        except Stopped as stop:
+            end(stopped_line(stop.signum, "the offsets are at zero and no calibration is stored; "
+                                          "run the same command to calibrate"), code=3)
+        except (ValueError, ProfileError, DriverError, CalibrationError) as exc:
+            fail(str(exc))
+        quietly(lambda: console.print(calibration_table(tip, report)))
+        quietly(lambda: console.print(f"stored in {path}", soft_wrap=True))  # a path broken over lines cannot be copied
 
 
 def _load_station(path):

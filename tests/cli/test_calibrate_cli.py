@@ -3,9 +3,14 @@
 from __future__ import annotations
 
 import re
+import signal
+import subprocess
+import sys
+import time
 
 import pytest
 
+from drivers.signals import STOP_SIGNALS, describe
 from drivers.station import load_station
 from nanofab_cli.calibration import rupture_factor_for
 from nanofab_cli.store import TipStore
@@ -130,3 +135,40 @@ def test_a_bad_station_file_is_one_line_naming_file_and_field_and_nothing_is_sen
     one_error_line(result, f"{station}: {field}")
     assert lab.received == [] and lab.open_connections() == {name: 0 for name in lab.ports}
     assert not (profiles / "tips" / TIP).exists()
+
+
+def _slow_z(data):
+    """z ramps at 0.05 V/s: each 10 mV step of the read-back moves takes 0.2 s, time to send a signal mid-move."""
+    data["axes"]["z"]["max_slew_volts_per_s"] = 0.05
+
+
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM, signal.SIGHUP, signal.SIGQUIT],
+                         ids=lambda s: s.name)
+def test_a_stop_signal_during_calibrate_ends_at_zero_stores_nothing_and_says_so(lab, tmp_path, signum):
+    profiles = tmp_path / "profiles"
+    station = write_station(lab, tmp_path / "station.yaml", _slow_z)
+    history = output_history(lab)
+    process = subprocess.Popen(
+        [sys.executable, "-m", "nanofab_cli", "calibrate", "--tip", TIP, "--station", str(station),
+         "--profiles", str(profiles), "--readings", "10"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, stdin=subprocess.DEVNULL,
+        preexec_fn=lambda: [signal.signal(s, signal.SIG_DFL) for s in STOP_SIGNALS])
+    try:
+        deadline = time.monotonic() + TIMEOUT_S
+        while not any(outputs(lab).values()):  # the offsets are off zero: a read-back move is under way
+            assert process.poll() is None, process.communicate()
+            assert time.monotonic() < deadline, "calibrate never moved the offsets"
+            time.sleep(0.005)
+        process.send_signal(signum)
+        _, err = process.communicate(timeout=TIMEOUT_S)
+    finally:
+        if process.poll() is None:
+            process.kill()
+            process.communicate()
+    assert process.returncode == 3, (process.returncode, err)
+    assert [line for line in err.splitlines() if line.strip()] == [
+        f"nanofab: stopped: {describe(signum)}; the offsets are at zero and no calibration is stored; "
+        "run the same command to calibrate"], err
+    assert outputs(lab) == {channel: 0.0 for channel in outputs(lab)}
+    assert_within_envelope(history, station)
+    assert TipStore.for_tip(profiles, TIP).load_calibration() is None
