@@ -32,6 +32,7 @@ AGENT_CHOICES = ("both", "model-based", "rupture-avoidance", "baseline", "all")
               help="Save the first run to succeed as a pretrained agent (profile folder), e.g. profiles/pretrained.")
 def simulate(runs, agent, trajectory, tip_strength, max_episodes, seed, shards, paper_target, out, save_agent) -> None:
     """Run many independent agents at once against the synthetic corridor task."""
+    from drivers.signals import Stopped
     from drivers.simulated.corridor import TrajectoryError
     from nanofab_cli.simulation import job
 
@@ -47,8 +48,11 @@ def simulate(runs, agent, trajectory, tip_strength, max_episodes, seed, shards, 
         fail(str(exc))
     source = "built-in trajectory" if trajectory is None else str(trajectory)
     console.print(f"simulate: {runs} run(s) of {agent}, corridor around the {source}, tip strength {tip_strength:g}, seed {seed}")
-    with SimulationProgress(settings.variants, runs) as on_progress:
-        outcome = job.run(settings, corridor, on_progress, save_agent_to=save_agent)
+    try:
+        with SimulationProgress(settings.variants, runs) as on_progress:
+            outcome = job.run(settings, corridor, on_progress, save_agent_to=save_agent)
+    except Stopped as stop:  # any stop signal: the workers are stopped, nothing is written
+        fail(f"aborted: {stop}; nothing was written", code=130)
     console.print(variant_table(outcome.table_rows(), title=f"Episodes to success, {runs} runs (Fig. 2D)"))
     if out is not None:
         outcome.save(out)

@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any, Callable, Iterator
 
+from drivers.signals import Stopped, stop_signals
 from drivers.simulated.corridor import Corridor, builtin_trajectory, load_trajectory
 from nanofab_cli.agent import VARIANTS, AgentConfig
 from nanofab_cli.files import unwritable_reason
@@ -140,14 +142,59 @@ def _run_shard(shard: Shard, settings: SimulateSettings, corridor: Corridor, on_
 
 _UPDATES = None  # in a worker process: the queue its progress goes to
 
+ORPHAN_CHECK_INTERVAL_S = 0.5
+"""How often a worker looks whether its parent is still alive (where the kernel cannot tell it)."""
+_PR_SET_PDEATHSIG = 1  # <linux/prctl.h>
 
-def _start_worker(updates) -> None:
-    """A worker ignores Ctrl-C (the parent handles it and stops the workers) and reports to `updates`."""
+
+def _start_worker(updates, parent_pid: int) -> None:
+    """A worker dies with its parent, leaves the terminal's stop signals to it, and reports to `updates`.
+
+    Ctrl-C, a closed terminal's SIGHUP and Ctrl-\\'s SIGQUIT reach the whole process group; the parent
+    handles them and stops the workers (with SIGTERM, which a worker therefore keeps).
+    """
     import signal
 
     global _UPDATES
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    for name in ("SIGINT", "SIGHUP", "SIGQUIT"):
+        if hasattr(signal, name):
+            signal.signal(getattr(signal, name), signal.SIG_IGN)
+    _die_with_parent(parent_pid)
     _UPDATES = updates
+
+
+def _die_with_parent(parent_pid: int) -> None:
+    """End this worker as soon as the process that started it is gone, however it went (SIGKILL included).
+
+    On Linux the kernel sends SIGKILL when the parent dies (PR_SET_PDEATHSIG). Strictly, when the parent's
+    *thread* that started the worker ends: the pool's first workers are started by the thread that
+    creates the pool (here the one running the shards, which waits for all of them), replacements for a
+    worker that died by its maintenance thread, which runs until the pool is closed with no task left or
+    terminated; either way no worker is killed while it has work. Elsewhere, and should the parent die
+    before the request takes effect, a daemon thread notices that the worker was orphaned (its parent pid
+    changes when it is handed to init or a subreaper) and exits.
+    """
+    import ctypes
+    import signal
+    import sys
+    import threading
+
+    if sys.platform.startswith("linux"):
+        try:
+            libc = ctypes.CDLL(None, use_errno=True)
+            libc.prctl(ctypes.c_int(_PR_SET_PDEATHSIG), ctypes.c_ulong(signal.SIGKILL), ctypes.c_ulong(0),
+                       ctypes.c_ulong(0), ctypes.c_ulong(0))
+        except (OSError, AttributeError):  # no prctl to call: the thread below still works
+            pass
+    if os.getppid() != parent_pid:  # the parent died before the kernel was asked to watch it
+        os._exit(1)
+    threading.Thread(target=_exit_when_orphaned, args=(parent_pid,), name="exit-when-orphaned", daemon=True).start()
+
+
+def _exit_when_orphaned(parent_pid: int) -> None:
+    while os.getppid() == parent_pid:
+        time.sleep(ORPHAN_CHECK_INTERVAL_S)
+    os._exit(1)  # no cleanup: nobody is left to take the results
 
 
 def _shard_in_worker(shard: Shard, settings: SimulateSettings, corridor: Corridor) -> VariantResult:
@@ -170,9 +217,40 @@ class _ProgressOfShards:
                                   sum(q.successes for q in mine), self.runs))
 
 
+class _StopOnSignal:
+    """The stop signals while the runs are computed: the first raises Stopped, unless held back for a moment.
+
+    Those that follow, while the workers are being stopped, are only noted.
+    """
+
+    def __init__(self):
+        self.received: list[int] = []
+        self._holding = False
+        self._raised = False
+
+    def __call__(self, signum: int) -> None:
+        self.received.append(signum)
+        if not self._holding:
+            self.raise_held()
+
+    @contextlib.contextmanager
+    def held(self) -> Iterator[None]:
+        """A signal in the block is raised by `raise_held`, not where it arrives."""
+        self._holding = True
+        try:
+            yield
+        finally:
+            self._holding = False
+
+    def raise_held(self) -> None:
+        if self.received and not self._raised:
+            self._raised = True
+            raise Stopped(self.received[0])
+
+
 def _run_shards_in_parallel(shards: list[Shard], settings: SimulateSettings, corridor: Corridor,
-                            progress: _ProgressOfShards, workers: int) -> list[VariantResult]:
-    """The shards on `workers` processes; Ctrl-C stops them all at once, and nothing is written."""
+                            progress: _ProgressOfShards, workers: int, stop: _StopOnSignal) -> list[VariantResult]:
+    """The shards on `workers` processes; a stop signal stops them all at once, and nothing is written."""
     import multiprocessing
     import queue as queue_module
 
@@ -186,8 +264,11 @@ def _run_shards_in_parallel(shards: list[Shard], settings: SimulateSettings, cor
             except queue_module.Empty:
                 return
 
-    pool = context.Pool(workers, initializer=_start_worker, initargs=(updates,))
+    # Not under drivers.signals.deferred(): a child inherits the signals its parent holds back.
+    with stop.held():  # a stop signal waits until the pool exists, so that the pool is stopped with it
+        pool = context.Pool(workers, initializer=_start_worker, initargs=(updates, os.getpid()))
     try:
+        stop.raise_held()
         pending = [pool.apply_async(_shard_in_worker, (shard, settings, corridor)) for shard in shards]
         while not all(result.ready() for result in pending):
             report_progress()
@@ -221,6 +302,9 @@ def run(
 
     With `save_agent_to`, the first run to succeed is written there as a pretrained agent (P-agent);
     the shards then run one after another in this process, with the same results.
+
+    Any stop signal (Ctrl-C, SIGTERM, SIGHUP, SIGQUIT) while the runs are computed stops them, the
+    worker processes with them, and raises drivers.signals.Stopped: nothing is written.
     """
     from nanofab_cli.simulation.pretrained import FirstSuccess, save_agent
 
@@ -230,13 +314,16 @@ def run(
     shards = shards_of(settings)
     progress = _ProgressOfShards(on_progress, settings.runs)
     workers = min(len(shards), os.cpu_count() or 1)
-    if workers > 1 and keeper is None:
-        parts = _run_shards_in_parallel(shards, settings, corridor, progress, workers)
-    else:
-        parts = [
-            _run_shard(shard, settings, corridor, on_progress=lambda p, i=shard.index: progress(i, p), on_success=keeper)
-            for shard in shards
-        ]
+    stop = _StopOnSignal()
+    with stop_signals(stop):
+        if workers > 1 and keeper is None:
+            parts = _run_shards_in_parallel(shards, settings, corridor, progress, workers, stop)
+        else:
+            parts = [
+                _run_shard(shard, settings, corridor, on_progress=lambda p, i=shard.index: progress(i, p),
+                           on_success=keeper)
+                for shard in shards
+            ]
     outcome.results = [
         _merge(variant, [part for shard, part in zip(shards, parts) if shard.variant == variant])
         for variant in settings.variants

@@ -1,6 +1,12 @@
 """`nanofab simulate` through the console entry point."""
 
+import glob
 import json
+import os
+import signal
+import subprocess
+import sys
+import time
 
 import pytest
 
@@ -108,7 +114,7 @@ def test_ctrl_c_stops_every_shard_at_once_with_one_line_and_writes_nothing(tmp_p
     stdout, stderr = process.communicate(timeout=60)
     assert process.returncode == 130, (process.returncode, stderr)
     lines = [line for line in stderr.splitlines() if line.strip()]
-    assert lines == ["nanofab: error: aborted"], stderr
+    assert lines == ["nanofab: error: aborted: interrupted (Ctrl-C); nothing was written"], stderr
     assert "Traceback" not in stdout + stderr
     assert not out.exists()
     deadline = time.monotonic() + 20  # no worker is left running in the group (orphans are reaped late)
@@ -128,3 +134,75 @@ def test_paper_target_is_recorded_in_the_results(tmp_path):
                      "--out", str(out))
     assert result.returncode == 0, result.stderr
     assert read_results(out)["settings"]["bounded_target"] is False
+
+
+# --- the shard workers end with their parent, however it ends
+
+
+def _children(pid):
+    """The processes `pid` started (every thread's children: the pool's are started by more than one)."""
+    kids = []
+    for path in glob.glob(f"/proc/{pid}/task/*/children"):
+        try:
+            kids += [int(child) for child in open(path).read().split()]
+        except OSError:  # the thread or the process has just ended
+            pass
+    return kids
+
+
+def _stat(pid):
+    """(state, CPU seconds) of a process, or None once it is gone or a zombie."""
+    try:
+        fields = open(f"/proc/{pid}/stat").read().rsplit(")", 1)[1].split()
+    except OSError:
+        return None
+    if fields[0] in ("Z", "X"):
+        return None
+    return fields[0], (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def _is_worker(pid):
+    try:
+        return b"spawn_main" in open(f"/proc/{pid}/cmdline", "rb").read()
+    except OSError:
+        return False
+
+
+@pytest.mark.skipif(not os.path.exists("/proc/self/task") or (os.cpu_count() or 1) < 2,
+                    reason="finds the workers in /proc; needs two cores for two workers")
+@pytest.mark.parametrize("signum", [signal.SIGKILL, signal.SIGTERM], ids=lambda s: s.name)
+def test_the_shard_workers_stop_within_seconds_when_their_parent_is_killed_or_terminated(tmp_path, signum):
+    out = tmp_path / "r.json"
+    process = subprocess.Popen(
+        [sys.executable, "-m", "nanofab_cli", "simulate", "--runs", "4", "--shards", "2", "--out", str(out)],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, stdin=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + 120
+        while True:  # both workers started, and into their runs (past importing torch)
+            workers = [pid for pid in _children(process.pid) if _is_worker(pid)]
+            stats = [_stat(pid) for pid in workers]
+            if len(workers) == 2 and all(stat and stat[1] >= 3.0 for stat in stats):
+                break
+            assert process.poll() is None, process.communicate()
+            assert time.monotonic() < deadline, "the workers did not get to computing"
+            time.sleep(0.1)
+        everything = _children(process.pid)  # the resource tracker too
+        process.send_signal(signum)
+        stdout, stderr = process.communicate(timeout=60)
+        deadline = time.monotonic() + 5
+        while any(_stat(pid) for pid in everything) and time.monotonic() < deadline:
+            time.sleep(0.1)
+        left = {pid: _stat(pid) for pid in everything if _stat(pid)}
+    finally:
+        if process.poll() is None:
+            process.kill()
+            process.communicate()
+    for pid in left:  # do not leave them computing after a failed test
+        os.kill(pid, signal.SIGKILL)
+    assert not left, f"still running 5 s after the parent ended: {left}"
+    assert not out.exists()
+    if signum == signal.SIGTERM:
+        assert process.returncode == 130, (process.returncode, stderr)
+        lines = [line for line in stderr.splitlines() if line.strip()]
+        assert lines == ["nanofab: error: aborted: terminated (SIGTERM); nothing was written"], stderr
+        assert "Traceback" not in stdout + stderr
