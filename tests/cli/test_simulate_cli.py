@@ -174,7 +174,8 @@ def _is_worker(pid):
 def test_the_shard_workers_stop_within_seconds_when_their_parent_is_killed_or_terminated(tmp_path, signum):
     out = tmp_path / "r.json"
     process = subprocess.Popen(
-        [sys.executable, "-m", "nanofab_cli", "simulate", "--runs", "4", "--shards", "2", "--out", str(out)],
+        [sys.executable, "-m", "nanofab_cli", "simulate", "--runs", "4", "--shards", "2", "--tip-strength", "0.5",
+         "--out", str(out)],  # a weak tip: minutes of work for each worker
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, stdin=subprocess.DEVNULL)
     try:
         deadline = time.monotonic() + 120
@@ -188,18 +189,18 @@ def test_the_shard_workers_stop_within_seconds_when_their_parent_is_killed_or_te
             time.sleep(0.1)
         everything = _children(process.pid)  # the resource tracker too
         process.send_signal(signum)
-        stdout, stderr = process.communicate(timeout=60)
-        deadline = time.monotonic() + 5
+        deadline = time.monotonic() + 5  # timed from the signal: reading the pipes would wait for the workers
         while any(_stat(pid) for pid in everything) and time.monotonic() < deadline:
             time.sleep(0.1)
         left = {pid: _stat(pid) for pid in everything if _stat(pid)}
+        for pid in left:  # do not leave them computing after a failed test (they hold the pipes open)
+            os.kill(pid, signal.SIGKILL)
+        stdout, stderr = process.communicate(timeout=60)
     finally:
         if process.poll() is None:
             process.kill()
             process.communicate()
-    for pid in left:  # do not leave them computing after a failed test
-        os.kill(pid, signal.SIGKILL)
-    assert not left, f"still running 5 s after the parent ended: {left}"
+    assert not left, f"still running 5 s after the parent was sent {signum.name}: {left}"
     assert not out.exists()
     if signum == signal.SIGTERM:
         assert process.returncode == 130, (process.returncode, stderr)
