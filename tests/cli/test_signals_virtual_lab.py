@@ -183,3 +183,22 @@ def test_a_hangup_with_the_terminal_gone_still_ends_at_zero_with_the_profile_sav
         assert code == 3
         assert outputs(lab) == {channel: 0.0 for channel in outputs(lab)}
         assert_resumes(station, profiles, lab)
+
+
+def test_more_signals_while_it_stops_do_not_cut_the_return_to_the_origin_short(tmp_path):
+    profiles = tmp_path / "profiles"
+    with running_lab() as lab:
+        station = write_station(lab, tmp_path / "station.yaml")
+        history = output_history(lab)
+        process, log_path = start_lift(station, profiles)
+        wait_mid_episode_two(process, log_path)
+        for signum in (signal.SIGTERM, signal.SIGHUP, signal.SIGINT, signal.SIGQUIT, signal.SIGTERM):
+            if process.poll() is None:
+                process.send_signal(signum)
+            time.sleep(0.002)
+        _, err = finish(process)
+        assert process.returncode == 3, err
+        assert [line for line in err.splitlines() if line.strip()] == [stopped_line(signal.SIGTERM)], err
+        assert outputs(lab) == {channel: 0.0 for channel in outputs(lab)}
+        assert_within_envelope(history, station)
+        assert_profile_whole(profiles)
