@@ -109,7 +109,7 @@ def lift(tip, agent, replace_memory, profiles_root, station, trajectory, tip_str
         quietly(lambda: console.print(lift_summary_table(summary)))
         line = None
         if summary.stop_signal is not None:
-            kept = ("a dry run: the memory of the tip is left as it was" if dry_run
+            kept = (f"the memory of tip {tip} is left as it was (a dry run)" if dry_run
                     else f"tip {tip}'s profile is saved; run the same command to resume")
             line = stopped_line(summary.stop_signal, f"the tip is at the origin and {kept}")
         end(line, {"success": 0, "limit": 1}.get(summary.outcome, 3))
