@@ -74,7 +74,10 @@ def stop_signals(on_signal: Callable[[int], None]) -> Iterator[None]:
 
 @contextlib.contextmanager
 def deferred() -> Iterator[None]:
-    """Hold back every stop signal from this thread while the block runs; pending ones arrive at its end."""
+    """Hold back every stop signal from this thread while the block runs; pending ones arrive at its end.
+
+    A process started inside the block inherits the held-back signals as blocked: start none there.
+    """
     if not _main_thread():  # signals are delivered to the main thread only; nothing to hold back here
         yield
         return
