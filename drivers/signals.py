@@ -5,9 +5,9 @@ dropped SSH connection's SIGHUP, Ctrl-\\'s SIGQUIT) must end with the offsets at
 
 - `stop_signals(on_signal)`: while it is active, each of them calls `on_signal(signum)` instead of
   killing the process, so the caller can finish the step in hand and stop safely;
-- `deferred()`: while it is active, none of them is delivered to this thread; they wait, and arrive
-  when it ends. The envelope's return to zero runs inside it, so that no signal handler can raise in
-  the middle of the ramp and leave a channel half way.
+- `deferred()`: while it is active, none of them is acted on; they wait, and arrive when it ends.
+  The envelope's return to zero runs inside it, so that no signal handler can raise in the middle of
+  the ramp and leave a channel half way.
 
 SIGKILL cannot be caught; the profile store is built so that it loses at most the episode in progress.
 """
@@ -74,15 +74,32 @@ def stop_signals(on_signal: Callable[[int], None]) -> Iterator[None]:
 
 @contextlib.contextmanager
 def deferred() -> Iterator[None]:
-    """Hold back every stop signal from this thread while the block runs; pending ones arrive at its end.
+    """Hold back every stop signal while the block runs; those that came arrive at its end, in order.
 
-    A process started inside the block inherits the held-back signals as blocked: start none there.
+    Not with the thread's signal mask: the kernel gives a process's signal to any thread that does not
+    block it (torch starts one on import), and Python then runs the handler in the main thread at once,
+    inside the block; with no handler but the default, the process dies there. So for the block each
+    stop signal's handler is one that only notes it; the previous handlers come back at the end and are
+    given what was noted (a default handler: the signal is raised again, to do what it would have done).
     """
-    if not _main_thread():  # signals are delivered to the main thread only; nothing to hold back here
+    if not _main_thread():  # Python runs signal handlers in the main thread only; nothing to hold back here
         yield
         return
-    blocked = signal.pthread_sigmask(signal.SIG_BLOCK, STOP_SIGNALS)
+    noted: list[int] = []
+    previous = {}
     try:
+        for signum in STOP_SIGNALS:
+            handler = signal.getsignal(signum)
+            if handler is signal.SIG_IGN or handler is None:  # ignored, or not Python's to replace
+                continue
+            previous[signum] = signal.signal(signum, lambda number, frame: noted.append(number))
         yield
     finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, blocked)
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
+        for signum in noted:
+            handler = previous[signum]
+            if callable(handler):
+                handler(signum, None)
+            else:  # SIG_DFL
+                signal.raise_signal(signum)

@@ -264,7 +264,6 @@ def _run_shards_in_parallel(shards: list[Shard], settings: SimulateSettings, cor
             except queue_module.Empty:
                 return
 
-    # Not under drivers.signals.deferred(): a child inherits the signals its parent holds back.
     with stop.held():  # a stop signal waits until the pool exists, so that the pool is stopped with it
         pool = context.Pool(workers, initializer=_start_worker, initargs=(updates, os.getpid()))
     try:

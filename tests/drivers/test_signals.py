@@ -48,6 +48,49 @@ def test_a_signal_during_a_deferred_block_arrives_only_after_it():
     assert seen == [("inside", None), ("handler", signal.SIGTERM), ("after", None)]
 
 
+def _signal_to_another_thread(signum):
+    """Send `signum` to a thread that is not the main one (the kernel may pick any thread that does not block it)."""
+    import threading
+    import time
+
+    ready, done = threading.Event(), threading.Event()
+    helper = threading.Thread(target=lambda: (ready.set(), done.wait(5)), daemon=True)
+    helper.start()
+    ready.wait(5)
+    signal.pthread_kill(helper.ident, signum)
+    time.sleep(0.05)  # the main thread would run a Python handler here, at its next instruction
+    done.set()
+    helper.join()
+
+
+def test_a_signal_taken_by_another_thread_during_a_deferred_block_still_waits_for_its_end(default_dispositions):
+    seen = []
+    with signals.stop_signals(lambda signum: seen.append(("handler", signum))):
+        with signals.deferred():
+            _signal_to_another_thread(signal.SIGTERM)
+            seen.append(("inside", None))
+        seen.append(("after", None))
+    assert seen == [("inside", None), ("handler", signal.SIGTERM), ("after", None)]
+
+
+def test_a_default_signal_during_a_deferred_block_ends_the_process_only_after_it():
+    import subprocess
+    import sys
+
+    script = (
+        "import signal, sys, tests.drivers.test_signals as t\n"
+        "from drivers import signals\n"
+        "signal.signal(signal.SIGTERM, signal.SIG_DFL)\n"
+        "with signals.deferred():\n"
+        "    t._signal_to_another_thread(signal.SIGTERM)\n"
+        "    print('the block ran to its end', flush=True)\n"
+        "print('not reached', flush=True)\n"
+    )
+    result = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=60)
+    assert result.returncode == -signal.SIGTERM, result
+    assert result.stdout == "the block ran to its end\n", result
+
+
 class _Source:
     channels = ("x",)
 
