@@ -5,9 +5,9 @@ dropped SSH connection's SIGHUP, Ctrl-\\'s SIGQUIT) must end with the offsets at
 
 - `stop_signals(on_signal)`: while it is active, each of them calls `on_signal(signum)` instead of
   killing the process, so the caller can finish the step in hand and stop safely;
-- `deferred()`: while it is active, none of them reaches its handler or its default action; they wait,
-  and arrive when it ends. The envelope's return to zero runs inside it, so that no signal handler can
-  raise in the middle of the ramp and no default action can end the process with a channel half way.
+- `deferred()`: while it is active, none of them is acted on; they wait, and arrive when it ends.
+  The envelope's return to zero runs inside it, so that no signal handler can raise in the middle of
+  the ramp and leave a channel half way.
 
 SIGKILL cannot be caught; the profile store is built so that it loses at most the episode in progress.
 """
@@ -27,6 +27,18 @@ _WHY = {"SIGINT": "interrupted (Ctrl-C)", "SIGTERM": "terminated (SIGTERM)",
         "SIGHUP": "the terminal or connection was closed (SIGHUP)", "SIGQUIT": "quit (SIGQUIT)"}
 
 
+class Stopped(BaseException):
+    """A stop signal ended the work at a point where stopping is safe; `signum` says which.
+
+    A BaseException, like KeyboardInterrupt, so that no `except Exception` on its way takes it for an
+    instrument's error; and not a KeyboardInterrupt, which click's prompt would turn into an abort.
+    """
+
+    def __init__(self, signum: int):
+        super().__init__(describe(signum))
+        self.signum = signum
+
+
 def describe(signum: int) -> str:
     """What a stop signal means, in words, e.g. 'terminated (SIGTERM)'."""
     name = signal.Signals(signum).name
@@ -41,7 +53,9 @@ def _main_thread() -> bool:
 def stop_signals(on_signal: Callable[[int], None]) -> Iterator[None]:
     """Route every stop signal to `on_signal(signum)` while the block runs; the previous handlers after it.
 
-    Outside the main thread (where Python cannot install handlers) it does nothing.
+    A signal the process was started ignoring stays ignored: `nohup` asks for a run that outlives its
+    terminal's SIGHUP, and a shell starts background commands with SIGINT ignored (CPython itself leaves
+    an ignored SIGINT alone). Outside the main thread (where Python cannot install handlers) it does nothing.
     """
     if not _main_thread():
         yield
@@ -49,6 +63,8 @@ def stop_signals(on_signal: Callable[[int], None]) -> Iterator[None]:
     previous = {}
     try:
         for signum in STOP_SIGNALS:
+            if signal.getsignal(signum) is signal.SIG_IGN:
+                continue
             previous[signum] = signal.signal(signum, lambda number, frame: on_signal(number))
         yield
     finally:
@@ -56,51 +72,34 @@ def stop_signals(on_signal: Callable[[int], None]) -> Iterator[None]:
             signal.signal(signum, handler)
 
 
-_deferring = 0  # depth of nested `deferred()` blocks
-_pending: list[int] = []
-
-
 @contextlib.contextmanager
 def deferred() -> Iterator[None]:
-    """Hold back every stop signal while the block runs; those that came arrive, in order, at its end.
+    """Hold back every stop signal while the block runs; those that came arrive at its end, in order.
 
-    A process-directed signal may be taken by any thread (torch and pyvisa start their own), so blocking
-    it in one thread's mask does not hold it back. Instead the block swaps in handlers that only note the
-    signal; at its end the previous handlers come back and each noted signal is delivered to them
-    (a Python handler is called, a default action is raised again). Handlers run in the main thread
-    only, so elsewhere there is nothing to hold back.
+    Not with the thread's signal mask: the kernel gives a process's signal to any thread that does not
+    block it (torch starts one on import), and Python then runs the handler in the main thread at once,
+    inside the block; with no handler but the default, the process dies there. So for the block each
+    stop signal's handler is one that only notes it; the previous handlers come back at the end and are
+    given what was noted (a default handler: the signal is raised again, to do what it would have done).
     """
-    global _deferring
-    if not _main_thread():
+    if not _main_thread():  # Python runs signal handlers in the main thread only; nothing to hold back here
         yield
         return
-    if _deferring:
-        _deferring += 1
-        try:
-            yield
-        finally:
-            _deferring -= 1
-        return
+    noted: list[int] = []
     previous = {}
-    _deferring = 1
     try:
         for signum in STOP_SIGNALS:
             handler = signal.getsignal(signum)
-            if handler is signal.SIG_IGN or handler is None:
+            if handler is signal.SIG_IGN or handler is None:  # ignored, or not Python's to replace
                 continue
-            previous[signum] = signal.signal(signum, lambda number, frame: _pending.append(number))
+            previous[signum] = signal.signal(signum, lambda number, frame: noted.append(number))
         yield
     finally:
-        _deferring = 0
         for signum, handler in previous.items():
             signal.signal(signum, handler)
-        arrived, _pending[:] = list(_pending), []
-        for signum in arrived:
-            _deliver(signum, previous.get(signum))
-
-
-def _deliver(signum: int, handler) -> None:
-    if callable(handler):
-        handler(signum, None)
-    elif handler == signal.SIG_DFL:
-        signal.raise_signal(signum)
+        for signum in noted:
+            handler = previous[signum]
+            if callable(handler):
+                handler(signum, None)
+            else:  # SIG_DFL
+                signal.raise_signal(signum)

@@ -1,11 +1,22 @@
 import os
 import signal
 
+import pytest
+
 from drivers import signals
 from drivers.safety import ChannelLimits, OffsetEnvelope
 
 
-def test_every_catchable_stop_signal_is_routed_to_the_callback_and_the_old_handler_comes_back():
+@pytest.fixture
+def default_dispositions():
+    """Every stop signal at its default, whatever this test process inherited (a background shell ignores SIGINT)."""
+    before = {s: signal.signal(s, signal.SIG_DFL) for s in signals.STOP_SIGNALS}
+    yield
+    for signum, handler in before.items():
+        signal.signal(signum, handler)
+
+
+def test_every_catchable_stop_signal_is_routed_to_the_callback_and_the_old_handler_comes_back(default_dispositions):
     seen = []
     before = {s: signal.getsignal(s) for s in signals.STOP_SIGNALS}
     with signals.stop_signals(seen.append):
@@ -13,6 +24,18 @@ def test_every_catchable_stop_signal_is_routed_to_the_callback_and_the_old_handl
             os.kill(os.getpid(), signum)
     assert seen == [signal.SIGINT, signal.SIGTERM, signal.SIGHUP, signal.SIGQUIT]
     assert {s: signal.getsignal(s) for s in signals.STOP_SIGNALS} == before
+
+
+def test_a_signal_the_process_ignores_stays_ignored(default_dispositions):
+    """`nohup` ignores SIGHUP so that a run outlives its terminal; stop_signals must not undo that."""
+    seen = []
+    signal.signal(signal.SIGHUP, signal.SIG_IGN)
+    with signals.stop_signals(seen.append):
+        assert signal.getsignal(signal.SIGHUP) is signal.SIG_IGN
+        os.kill(os.getpid(), signal.SIGHUP)
+        os.kill(os.getpid(), signal.SIGTERM)
+    assert seen == [signal.SIGTERM]
+    assert signal.getsignal(signal.SIGHUP) is signal.SIG_IGN
 
 
 def test_a_signal_during_a_deferred_block_arrives_only_after_it():
@@ -23,6 +46,49 @@ def test_a_signal_during_a_deferred_block_arrives_only_after_it():
             seen.append(("inside", None))
         seen.append(("after", None))
     assert seen == [("inside", None), ("handler", signal.SIGTERM), ("after", None)]
+
+
+def _signal_to_another_thread(signum):
+    """Send `signum` to a thread that is not the main one (the kernel may pick any thread that does not block it)."""
+    import threading
+    import time
+
+    ready, done = threading.Event(), threading.Event()
+    helper = threading.Thread(target=lambda: (ready.set(), done.wait(5)), daemon=True)
+    helper.start()
+    ready.wait(5)
+    signal.pthread_kill(helper.ident, signum)
+    time.sleep(0.05)  # the main thread would run a Python handler here, at its next instruction
+    done.set()
+    helper.join()
+
+
+def test_a_signal_taken_by_another_thread_during_a_deferred_block_still_waits_for_its_end(default_dispositions):
+    seen = []
+    with signals.stop_signals(lambda signum: seen.append(("handler", signum))):
+        with signals.deferred():
+            _signal_to_another_thread(signal.SIGTERM)
+            seen.append(("inside", None))
+        seen.append(("after", None))
+    assert seen == [("inside", None), ("handler", signal.SIGTERM), ("after", None)]
+
+
+def test_a_default_signal_during_a_deferred_block_ends_the_process_only_after_it():
+    import subprocess
+    import sys
+
+    script = (
+        "import signal, sys, tests.drivers.test_signals as t\n"
+        "from drivers import signals\n"
+        "signal.signal(signal.SIGTERM, signal.SIG_DFL)\n"
+        "with signals.deferred():\n"
+        "    t._signal_to_another_thread(signal.SIGTERM)\n"
+        "    print('the block ran to its end', flush=True)\n"
+        "print('not reached', flush=True)\n"
+    )
+    result = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=60)
+    assert result.returncode == -signal.SIGTERM, result
+    assert result.stdout == "the block ran to its end\n", result
 
 
 class _Source:
