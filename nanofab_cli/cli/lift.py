@@ -101,11 +101,13 @@ def lift(tip, agent, replace_memory, profiles_root, station, trajectory, tip_str
         try:
             summary = session.run_lift(request, opened, target, operator, interrupts, [quiet_observer(display.update)])
         except DriverError as exc:
-            summary, problem = None, f"nanofab: error: {exc} (the profile of tip {tip} is intact)"
+            summary, problem, code = None, f"nanofab: error: {exc} (the profile of tip {tip} is intact)", 3
+        except ProfileError as exc:  # a save that failed (a full disk): the generation before it is current
+            summary, problem, code = None, f"nanofab: error: {exc}", 2
         finally:
             quietly(display.__exit__, None, None, None)
         if summary is None:
-            end(problem, code=3)
+            end(problem, code=code)
         quietly(lambda: console.print(lift_summary_table(summary)))
         line = None
         if summary.stop_signal is not None:

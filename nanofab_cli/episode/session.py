@@ -90,6 +90,8 @@ class OpenedTip:
     memory: TipMemory
     notes: list[str]
     """What the operator should be told: resumed, replaced, started."""
+    calibration: Calibration = Calibration()
+    """The tip's calibration (checked as the tip is opened, before any instrument is), or the defaults."""
 
 
 def open_tip(request: LiftRequest) -> OpenedTip:
@@ -101,6 +103,7 @@ def open_tip(request: LiftRequest) -> OpenedTip:
         if request.dry_run:
             notes.append(f"dry run: nothing is sent, and the memory of tip {request.tip} is left as it is")
         existing = store.load() if store.exists() else None
+        calibration = Calibration.from_dict(store.load_calibration() or {})
         if existing is not None and request.agent is not None and not request.replace_memory:
             episodes = len(existing.episodes)
             raise MemoryExistsError(
@@ -129,7 +132,7 @@ def open_tip(request: LiftRequest) -> OpenedTip:
             notes.append(f"tip {request.tip}: experiment {experiment['number']} "
                          f"(memory of {len(memory.episodes)} episode(s))")
         store.save(memory)
-        return OpenedTip(store, memory, notes)
+        return OpenedTip(store, memory, notes, calibration)
     except BaseException:
         store.unlock()
         raise
@@ -202,13 +205,12 @@ def run_lift(
     torch.set_num_threads(1)
     step_log = StepLog(request.log_path, request.tip) if request.log_path else None
     try:
-        calibration = Calibration.from_dict(opened.store.load_calibration() or {})
         run_folder = opened.store.folder / "runs" / time.strftime("%Y%m%dT%H%M%SZ", time.gmtime())
         audit = None if isinstance(station, SimulatedStation) else run_folder / "audit.log"
         with run_log(None if audit is None else run_folder / "lift.log"), \
                 open_microscope(station, audit_path=audit, dry_run=request.dry_run) as microscope:
             engine = LiftEngine(
-                microscope, opened.store, opened.memory, calibration, operator, interrupts,
+                microscope, opened.store, opened.memory, opened.calibration, operator, interrupts,
                 max_episodes=request.max_episodes, observers=observers + ([step_log] if step_log else []),
             )
             return engine.run()

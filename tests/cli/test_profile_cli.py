@@ -93,8 +93,6 @@ def test_a_pretrained_agent_of_the_wrong_shapes_is_one_line(tmp_path):
     one_error_line(result, "weights.pt: live.W2: must be float32 of shape (1, 30, 30)", "git checkout")
 
 
-@pytest.mark.xfail(strict=True, reason="lift reads the calibration inside run_lift, where it catches only "
-                                       "DriverError; the lead wires ProfileError there (see the report)")
 def test_a_calibration_with_a_bad_rupture_factor_is_one_line_for_lift(tmp_path):
     store = saved_tip(tmp_path)
     (store.folder / "calibration.yaml").write_text("schema_version: 1\ncalibration: {rupture_factor: abc}\n")
@@ -160,8 +158,6 @@ def test_lift_on_a_full_disk_at_the_start_is_one_line(tmp_path):
     assert [p.name for p in store.folder.iterdir()] == ["lock"]
 
 
-@pytest.mark.xfail(strict=True, reason="the save after an episode happens inside run_lift, where lift catches "
-                                       "only DriverError; the lead wires ProfileError there (see the report)")
 def test_lift_on_a_disk_that_fills_up_after_an_episode_is_one_line_and_the_profile_loads(tmp_path):
     result = nanofab("lift", "--tip", "D", "--profiles", str(tmp_path), env=full_disk(tmp_path, FSYNCS_PER_SAVE))
     one_error_line(result, "gen-000002: not saved", "No space left on device", "gen-000001 is still the tip's memory")
