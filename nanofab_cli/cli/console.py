@@ -2,19 +2,45 @@
 
 from __future__ import annotations
 
+import re
 import sys
 from typing import Any, Sequence
 
 from rich.console import Console
 from rich.table import Table
+from rich.text import Text
 
 console = Console(highlight=False)
 error_console = Console(stderr=True, highlight=False)
 
+# C0 controls but tab (ESC starts terminal sequences, CR and BS overwrite, LF breaks a line), DEL, the C1
+# controls (0x9b is a one-byte CSI to some terminals), and lone surrogates, which no terminal can be sent.
+_UNPRINTABLE = re.compile("[\x00-\x08\x0a-\x1f\x7f-\x9f\ud800-\udfff]")
+
+
+def plain(value: Any) -> str:
+    """Text from a user, a file or an instrument, made safe for the terminal: each control character as its escape.
+
+    `\x1b[31m` shows as the six characters `\x1b[31m`, not as red; a newline as `\n`, so that one
+    message stays one line. Rich markup is not touched here: print the result with markup=False, or
+    as `cell(...)`.
+    """
+    return _UNPRINTABLE.sub(lambda m: m.group().encode("unicode_escape", "backslashreplace").decode("ascii"), str(value))
+
+
+def cell(value: Any) -> Text:
+    """User or file text for a table cell, a title or a header: never read as markup, control characters escaped."""
+    return Text(plain(value))
+
+
+def say(message: Any) -> None:
+    """One line of text that may hold paths, names or notes: printed as it is, never as markup, never wrapped."""
+    console.print(plain(message), markup=False, soft_wrap=True)
+
 
 def fail(message: str, code: int = 2) -> None:
     """One clear line on stderr and a non-zero exit, no traceback."""
-    error_console.print(f"nanofab: error: {message}", markup=False, soft_wrap=True)
+    error_console.print(f"nanofab: error: {plain(message)}", markup=False, soft_wrap=True)
     sys.exit(code)
 
 
@@ -26,13 +52,13 @@ def _n(value: Any, digits: int = 1) -> str:
 
 def variant_table(rows: Sequence[tuple[str, dict[str, Any], float | None]], title: str) -> Table:
     """Fig. 2D as a table: one row per variant (name, episode statistics, wall time)."""
-    table = Table(title=title)
+    table = Table(title=cell(title))
     for column in ("agent", "runs", "successes", "P(agent failure)", "median n [Q1-Q3]", "min", "max", "wall time"):
         table.add_column(column, justify="left" if column == "agent" else "right", no_wrap=column == "agent")
     for name, stats, wall in rows:
         median = "-" if stats["median"] is None else f"{stats['median']:.1f} [{stats['q1']:.1f}-{stats['q3']:.1f}]"
         table.add_row(
-            name,
+            cell(name),
             str(stats["runs"]),
             str(stats["successes"]),
             _n(stats["agent_failure_probability"], 3),
@@ -118,7 +144,7 @@ class LiftDisplay:
                     f"experiment {record['experiment']} episode {record['episode']}: {record['outcome']} after "
                     f"{record['steps']} steps at z = {record['final_position'][2]:.1f} Å", markup=False)
         elif event.kind == "message":
-            console.print(event.data["text"], markup=False)
+            console.print(plain(event.data["text"]), markup=False)
         if self._live is not None:
             self._live.update(self._render())
 
@@ -130,9 +156,9 @@ class LiftDisplay:
         grid = Table.grid(padding=(0, 2))
         grid.add_column(justify="right", style="bold")
         grid.add_column()
-        grid.add_row("tip", self.tip)
+        grid.add_row("tip", cell(self.tip))
         grid.add_row("experiment / episode", f"{s.get('experiment', '-')} / {s.get('episode', '-')} of {self.max_episodes}")
-        grid.add_row("state", self.state)
+        grid.add_row("state", cell(self.state))
         grid.add_row("step", str(s.get("step", 0)))
         grid.add_row("(x, y, z)", "({:+.2f}, {:+.2f}, {:+.2f}) Å".format(*position))
         grid.add_row("current", f"{s['current']:.3e} A" if "current" in s else "-")
@@ -144,20 +170,20 @@ class LiftDisplay:
 
 
 def lift_summary_table(summary) -> Table:
-    table = Table(title=f"tip {summary.tip}, experiment {summary.experiment}")
+    table = Table(title=cell(f"tip {summary.tip}, experiment {summary.experiment}"))
     for column in ("outcome", "episodes", "ruptures", "rupture heights (Å)", "note"):
         table.add_column(column)
     heights = [r["final_position"][2] for r in summary.episode_records if r["outcome"] == "rupture"]
     label = {"success": "success", "limit": "agent failure (episode limit)", "stopped": "stopped"}[summary.outcome]
     table.add_row(label, str(summary.episodes), str(len(heights)),
-                  ", ".join(f"{z:.1f}" for z in heights[-15:]) or "-", summary.reason or "-")
+                  ", ".join(f"{z:.1f}" for z in heights[-15:]) or "-", cell(summary.reason or "-"))
     return table
 
 
 def report_table(rows: Sequence[tuple[str, dict[str, Any]]], title: str, group_label: str = "agent variant") -> Table:
     """Per group (variant or tip): experiments, successes, agent failures and median n [Q1-Q3]."""
-    table = Table(title=title)
-    table.add_column(group_label, no_wrap=True)
+    table = Table(title=cell(title))
+    table.add_column(cell(group_label), no_wrap=True)
     for column in ("experiments", "successes", "agent failures"):
         table.add_column(column, justify="right")
     table.add_column("median n [Q1-Q3]", justify="right", no_wrap=True)
@@ -165,13 +191,13 @@ def report_table(rows: Sequence[tuple[str, dict[str, Any]]], title: str, group_l
         median = "-" if stats["median"] is None else f"{stats['median']:.1f} [{stats['q1']:.1f}-{stats['q3']:.1f}]"
         probability = stats["agent_failure_probability"]
         failures = str(stats["agent_failures"]) + ("" if probability is None else f" ({100 * probability:.0f} %)")
-        table.add_row(name, str(stats["experiments"]), str(stats["successes"]), failures, median)
+        table.add_row(cell(name), str(stats["experiments"]), str(stats["successes"]), failures, median)
     return table
 
 
 def calibration_table(tip: str, report) -> Table:
     c = report.calibration
-    table = Table(title=f"calibration of tip {tip}")
+    table = Table(title=cell(f"calibration of tip {tip}"))
     table.add_column("quantity")
     table.add_column("value", justify="right")
     table.add_row("bonded current at the origin", f"{c.baseline_current_amps:.4g} A")
@@ -180,21 +206,21 @@ def calibration_table(tip: str, report) -> Table:
     table.add_row("success height", f"{c.success_height_angstrom:g} Å")
     table.add_row("setpoint read-back error", f"{report.readback_error_angstrom:.2g} Å")
     table.add_row("readings", str(report.readings))
-    table.add_row("instruments", report.description)
-    table.add_row("measured", c.measured_at or "-")
+    table.add_row("instruments", cell(report.description))
+    table.add_row("measured", cell(c.measured_at or "-"))
     return table
 
 
 def experiments_table(tip: str, memory) -> Table:
     from nanofab_cli.deposit import experiment_state
 
-    table = Table(title=f"experiments of tip {tip}")
+    table = Table(title=cell(f"experiments of tip {tip}"))
     for column in ("experiment", "state", "n", "started", "ended", "note"):
         table.add_column(column)
     for e in memory.experiments:
         note = (e.get("confirmation") or {}).get("note") or ""
-        table.add_row(str(e["number"]), experiment_state(e), "-" if e.get("n") is None else str(e["n"]),
-                      str(e.get("started") or "-"), str(e.get("ended") or "-"), note)
+        table.add_row(*(cell(v) for v in (e["number"], experiment_state(e), "-" if e.get("n") is None else e["n"],
+                                          e.get("started") or "-", e.get("ended") or "-", note)))
     return table
 
 
@@ -204,7 +230,7 @@ def confirmation_table(states: dict[str, dict[str, int]]) -> Table:
     table = Table(title="experiments by confirmation state")
     table.add_column("state", no_wrap=True)
     for tip in states:
-        table.add_column(tip, justify="right")
+        table.add_column(cell(tip), justify="right")
     for row in rows:
         table.add_row(row, *(str(counts.get(row, 0)) for counts in states.values()))
     return table
