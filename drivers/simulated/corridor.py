@@ -17,6 +17,8 @@ and depends on numpy only.
 
 from __future__ import annotations
 
+import os
+import stat
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -53,15 +55,26 @@ def builtin_trajectory() -> np.ndarray:
     return np.stack([xy, xy, z], axis=1)
 
 
+MAX_TRAJECTORY_BYTES = 50 * 2**20
+"""A recorded trajectory of 10^6 points is about 40 MB of text."""
+
+MAX_COORDINATE_ANGSTROM = 1e6
+"""Recorded coordinates may be absolute piezo positions: 100 µm covers the range of any scanner."""
+
+MAX_EXTENT_ANGSTROM = 100.0
+"""How far the trajectory may go from its first point: a lift spans tens of Å (success at 14 Å)."""
+
+
 def load_trajectory(path: str | Path) -> np.ndarray:
-    """Read a recorded trajectory (whitespace-separated columns x y z in Å), shifted to start at the origin."""
+    """Read a recorded trajectory (whitespace-separated columns x y z in Å), shifted to start at the origin.
+
+    Checked once, here: a regular file of at most MAX_TRAJECTORY_BYTES of UTF-8 text, three finite
+    numbers per line within MAX_COORDINATE_ANGSTROM, at least two points, no point further than
+    MAX_EXTENT_ANGSTROM from the first and at least one beyond PLANE_RADIUS_ANGSTROM. Anything else is
+    a TrajectoryError naming the file (and the line).
+    """
     path = Path(path)
-    try:
-        text = path.read_text()
-    except FileNotFoundError:
-        raise TrajectoryError(f"{path}: no such trajectory file") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise TrajectoryError(f"{path}: cannot be read ({exc.__class__.__name__})") from None
+    text = _read_text(path)
     rows = []
     for number, line in enumerate(text.splitlines(), start=1):
         stripped = line.split("#", 1)[0].strip()
@@ -73,19 +86,53 @@ def load_trajectory(path: str | Path) -> np.ndarray:
         try:
             values = [float(v) for v in fields]
         except ValueError:
-            raise TrajectoryError(f"{path}, line {number}: not a number in {stripped!r}") from None
+            raise TrajectoryError(f"{path}, line {number}: not a number in {stripped[:60]!r}") from None
         if not all(np.isfinite(values)):
-            raise TrajectoryError(f"{path}, line {number}: not a finite number in {stripped!r}")
+            raise TrajectoryError(f"{path}, line {number}: not a finite number in {stripped[:60]!r}")
+        if max(abs(v) for v in values) > MAX_COORDINATE_ANGSTROM:
+            raise TrajectoryError(f"{path}, line {number}: a coordinate beyond ±{MAX_COORDINATE_ANGSTROM:g} Å "
+                                  f"in {stripped[:60]!r}")
         rows.append(values)
     if len(rows) < 2:
         raise TrajectoryError(f"{path}: a trajectory needs at least two points, found {len(rows)}")
     points = np.asarray(rows, dtype=float)
     points -= points[0]
-    if np.linalg.norm(points, axis=1).max() <= PLANE_RADIUS_ANGSTROM:
+    distance = np.linalg.norm(points, axis=1)
+    if distance.max() > MAX_EXTENT_ANGSTROM:
+        far = int(np.argmax(distance > MAX_EXTENT_ANGSTROM))
+        raise TrajectoryError(f"{path}: point {far + 1} is {distance[far]:.3g} Å from the first point; "
+                              f"a lift spans at most {MAX_EXTENT_ANGSTROM:g} Å")
+    if distance.max() <= PLANE_RADIUS_ANGSTROM:
         raise TrajectoryError(
             f"{path}: the trajectory never gets {PLANE_RADIUS_ANGSTROM:g} Å away from its first point"
         )
     return points
+
+
+def _read_text(path: Path) -> str:
+    # O_NONBLOCK: opening a FIFO must not wait for a writer; fstat then refuses it, as any non-regular file.
+    try:
+        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK)
+    except FileNotFoundError:
+        raise TrajectoryError(f"{path}: no such trajectory file") from None
+    except OSError as exc:
+        raise TrajectoryError(f"{path}: cannot be read ({exc.strerror or exc.__class__.__name__})") from None
+    try:
+        status = os.fstat(fd)
+        if not stat.S_ISREG(status.st_mode):
+            raise TrajectoryError(f"{path}: not a regular file; give a text file of x y z columns")
+        if status.st_size > MAX_TRAJECTORY_BYTES:
+            raise TrajectoryError(f"{path}: {status.st_size / 2**20:.0f} MB, more than a trajectory file may be "
+                                  f"({MAX_TRAJECTORY_BYTES / 2**20:.0f} MB)")
+        data = os.read(fd, MAX_TRAJECTORY_BYTES + 1)
+    except OSError as exc:
+        raise TrajectoryError(f"{path}: cannot be read ({exc.strerror or exc.__class__.__name__})") from None
+    finally:
+        os.close(fd)
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError:
+        raise TrajectoryError(f"{path}: not a text file (not UTF-8)") from None
 
 
 def simplify_polyline(points: np.ndarray, tolerance: float = SIMPLIFY_TOLERANCE_ANGSTROM) -> np.ndarray:

@@ -1,5 +1,7 @@
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from drivers.simulated.corridor import (
     Corridor,
@@ -126,3 +128,73 @@ def test_bad_trajectory_files_are_named(tmp_path, content, problem):
 def test_missing_trajectory_file(tmp_path):
     with pytest.raises(TrajectoryError, match="no such trajectory file"):
         load_trajectory(tmp_path / "nope.txt")
+
+
+@pytest.mark.parametrize(
+    "content, problem",
+    [
+        ("0 0 0\n1e308 0 3\n", "line 2: a coordinate beyond"),
+        ("0 0 0\n-1e308 -1e308 1e308\n", "line 2: a coordinate beyond"),
+        ("0 0 0\nnan 0 3\n", "line 2: not a finite number"),
+        ("0 0 0\n1 1 inf\n", "line 2: not a finite number"),
+        ("0 0 0\n1 1 1e400\n", "line 2: not a finite number"),
+        ("0 0 0\n-2 -2 2\n-300 -300 16\n", "point 3 is"),
+        ("1e6 1e6 0\n999998 999998 5\n", None),  # absolute piezo coordinates are fine
+    ],
+)
+def test_points_are_finite_and_within_a_lift(tmp_path, content, problem):
+    path = tmp_path / "t.txt"
+    path.write_text(content)
+    if problem is None:
+        assert load_trajectory(path).shape == (2, 3)
+        return
+    with pytest.raises(TrajectoryError, match=problem):
+        load_trajectory(path)
+
+
+def test_only_a_regular_text_file_of_bounded_size_is_read(tmp_path, monkeypatch):
+    import os
+
+    from drivers.simulated import corridor
+
+    fifo = tmp_path / "fifo"
+    os.mkfifo(fifo)  # opening it for reading would wait for a writer
+    for path in (fifo, "/dev/zero", tmp_path):
+        with pytest.raises(TrajectoryError, match="not a regular file"):
+            load_trajectory(path)
+    binary = tmp_path / "binary.txt"
+    binary.write_bytes(b"0 0 0\n\xff\xfe 1 2\n")
+    with pytest.raises(TrajectoryError, match="not UTF-8"):
+        load_trajectory(binary)
+    monkeypatch.setattr(corridor, "MAX_TRAJECTORY_BYTES", 10)
+    large = tmp_path / "large.txt"
+    large.write_text("0 0 0\n-3 -3 3\n")
+    with pytest.raises(TrajectoryError, match="more than a trajectory file may be"):
+        load_trajectory(large)
+
+
+LINES = st.one_of(
+    st.lists(st.one_of(st.floats(allow_nan=True, allow_infinity=True, width=64),
+                       st.integers(-(10**400), 10**400), st.sampled_from(["x", "1e", "--1", "0x10", "1_0", ""])),
+             min_size=0, max_size=4).map(lambda fields: " ".join(str(f) for f in fields)),
+    st.sampled_from(["# comment", "", "   ", "\t", "0 0 0 # start", "\x00\x01", "é ü"]),
+    st.tuples(*[st.floats(-20, 20)] * 3).map(lambda p: "%r %r %r" % p),
+    st.tuples(*[st.floats(allow_nan=False, allow_infinity=False)] * 3).map(lambda p: "%r %r %r" % p),
+)
+
+
+@settings(max_examples=200, deadline=None, database=None)
+@given(lines=st.lists(LINES, max_size=8), start=st.booleans())
+def test_a_damaged_trajectory_file_is_a_trajectory_error_or_a_corridor(tmp_path_factory, lines, start):
+    import warnings
+
+    path = tmp_path_factory.mktemp("damaged") / "t.txt"
+    path.write_text("\n".join((["0 0 0", "-2 -2 2.5", "-8 -8 10"] if start else []) + lines))
+    with warnings.catch_warnings(), np.errstate(over="raise", invalid="raise", divide="raise"):
+        warnings.simplefilter("error")  # numpy's overflow and invalid-value warnings count as failures
+        try:
+            corridor = Corridor(load_trajectory(path))
+        except TrajectoryError as exc:
+            assert str(path) in str(exc) or "trajectory" in str(exc)
+            return
+        corridor.bond_holds(np.array([[0.0, 0.0, 0.5], [-2.0, -2.0, 3.0], [5.0, 5.0, 20.0]]))
