@@ -2,12 +2,11 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import click
 
-from nanofab_cli.cli.console import confirmation_table, console, fail, report_table
+from nanofab_cli.cli.console import confirmation_table, console, fail, report_table, say
 
 
 @click.command()
@@ -29,12 +28,12 @@ def report(arguments, tip, tips, out, profiles_root, output_format) -> None:
     except ReportError as exc:
         fail(str(exc))
     if output_format == "json":
-        click.echo(json.dumps({**stats.as_dict(), "figures": [str(p) for p in figures]}))
+        click.echo(job.as_json(stats, figures))
         return
     console.print(report_table(job.table_rows(stats), title=f"Episodes to success, {stats.source}",
                                group_label=stats.group_label))
-    states = stats.settings.get("confirmation_states")
+    states = stats.settings.get("confirmation_states") if stats.group_label == "tip" else None  # tips only
     if states:
         console.print(confirmation_table(states))
     for path in figures:
-        console.print(f"figure written to {path}", markup=False, soft_wrap=True)
+        say(f"figure written to {path}")

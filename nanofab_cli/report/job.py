@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+import math
 from pathlib import Path
 from typing import Any, Sequence
 
@@ -74,3 +76,18 @@ def run(
 def table_rows(stats: ReportStatistics) -> list[tuple[str, dict[str, Any]]]:
     """(group name, n statistics) per group, for the terminal table."""
     return [(g.name, g.summary) for g in stats.groups]
+
+
+def as_json(stats: ReportStatistics, figures: Sequence[Path] = ()) -> str:
+    """The statistics (and the figures' paths) as strict JSON: a NaN or an infinity becomes null."""
+    return json.dumps(_finite({**stats.as_dict(), "figures": [str(p) for p in figures]}), allow_nan=False)
+
+
+def _finite(value: Any) -> Any:
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {key: _finite(item) for key, item in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_finite(item) for item in value]
+    return value

@@ -62,15 +62,12 @@ def from_results_file(path: Path) -> ReportStatistics:
         document = read_results(path)
     except ResultsError as exc:
         raise ReportError(str(exc)) from None
+    # read_results has checked every field used here, so what remains are the statistics' own refusals.
     try:
         groups, showcase = simulate_groups(document)
         return report_statistics(groups, str(path), showcase, document.get("settings") or {})
     except ReportError as exc:
         raise ReportError(f"{path}: {exc}") from None
-    except KeyError as exc:
-        raise ReportError(f"{path}: malformed results file (missing field {exc})") from None
-    except (TypeError, IndexError, ValueError, AttributeError) as exc:
-        raise ReportError(f"{path}: malformed results file ({exc.__class__.__name__}: {exc})") from None
 
 
 def simulate_groups(document: dict[str, Any]) -> tuple[list[Group], Showcase | None]:

@@ -14,6 +14,9 @@ from nanofab_cli.report.groups import ReportError, Showcase
 
 GRID_STEP_ANGSTROM = 0.1
 
+MAX_GRID_POINTS = 200_000
+"""V is evaluated for every snapshot at once; trajectories far out widen the plane, and then the grid is coarser."""
+
 
 class ValuePlane(NamedTuple):
     """V after each snapshot episode on a (z, D) grid, and each episode's trajectory projected on the plane."""
@@ -72,6 +75,7 @@ def value_plane(showcase: Showcase, step: float = GRID_STEP_ANGSTROM) -> ValuePl
     u = showcase.direction_xy
     projected = [None if s.trajectory is None else project(s.trajectory, u) for s in showcase.snapshots]
     (d0, d1), (z0, z1) = _extent([p for p in projected if p is not None])
+    step = max(step, ((d1 - d0) * (z1 - z0) / MAX_GRID_POINTS) ** 0.5)
     d = np.arange(round(d0 / step), round(d1 / step) + 1) * step
     z = np.arange(round(z0 / step), round(z1 / step) + 1) * step
     dd, zz = np.meshgrid(d, z)
