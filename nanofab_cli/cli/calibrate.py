@@ -6,18 +6,19 @@ from pathlib import Path
 
 import click
 
+from nanofab_cli.cli import params
 from nanofab_cli.cli.console import calibration_table, console, fail
 
 
 @click.command()
 @click.option("--tip", required=True, help="The tip whose calibration to measure.")
-@click.option("--station", type=click.Path(path_type=Path, dir_okay=False, exists=True),
+@click.option("--station", type=params.STATION,
               help="Station configuration of real instruments; without it, the simulated microscope.")
 @click.option("--profiles", "profiles_root", type=click.Path(path_type=Path, file_okay=False),
               envvar="NANOFAB_PROFILES", default="profiles", show_default=True, help="Profiles root (or $NANOFAB_PROFILES).")
-@click.option("--readings", type=click.IntRange(min=10), default=200, show_default=True,
+@click.option("--readings", type=params.Count(10, params.MAX_READINGS), default=200, show_default=True,
               help="Current readings at the origin.")
-@click.option("--seed", type=int, default=0, show_default=True, help="Simulated microscope: its seed.")
+@click.option("--seed", type=params.SEED, default=0, show_default=True, help="Simulated microscope: its seed.")
 @click.option("--dry-run", is_flag=True, help="Real instruments: log every command that would be sent, send none.")
 def calibrate(tip, station, profiles_root, readings, seed, dry_run) -> None:
     """Connect, check identities and limits, zero the offsets, and calibrate the tip at the origin."""

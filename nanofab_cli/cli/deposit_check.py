@@ -7,7 +7,8 @@ from pathlib import Path
 
 import click
 
-from nanofab_cli.cli.console import console, experiments_table, fail
+from nanofab_cli.cli import params
+from nanofab_cli.cli.console import console, experiments_table, fail, say
 
 
 @click.command("deposit-check")
@@ -16,8 +17,9 @@ from nanofab_cli.cli.console import console, experiments_table, fail
               envvar="NANOFAB_PROFILES", default="profiles", show_default=True, help="Profiles root (or $NANOFAB_PROFILES).")
 @click.option("--vacancy/--no-vacancy", default=None, help="For scripts: was the vacancy there?")
 @click.option("--tip-changed", is_flag=True, default=None, help="For scripts: the tip apex changed (excludes the experiment).")
-@click.option("--image", type=click.Path(path_type=Path, dir_okay=False), help="The image of the layer (path and SHA-256 are kept).")
-@click.option("--note", help="A note to keep with the record.")
+@click.option("--image", type=params.InputFile("image file", params.MAX_IMAGE_BYTES),
+              help="The image of the layer, a regular file of at most 200 MB (path and SHA-256 are kept).")
+@click.option("--note", type=params.OneLineText(params.MAX_NOTE_CHARS), help="A note (one line of text) to keep with the record.")
 @click.option("--list", "list_only", is_flag=True, help="List every experiment of the tip with its state.")
 def deposit_check(tip, profiles_root, vacancy, tip_changed, image, note, list_only) -> None:
     """Confirm the tip's last success after depositing the molecule and imaging the layer."""
@@ -38,8 +40,8 @@ def deposit_check(tip, profiles_root, vacancy, tip_changed, image, note, list_on
             experiment = deposit.last_unconfirmed(memory)
             episode = deposit.success_episode(memory, experiment)
             where = episode["final_position"] if episode else None
-            console.print(f"tip {tip}, experiment {experiment['number']}: success in episode {experiment['n']} "
-                          f"at {experiment.get('ended')}, final position {where} Å")
+            say(f"tip {tip}, experiment {experiment['number']}: success in episode {experiment['n']} "
+                f"at {experiment.get('ended')}, final position {where} Å")
             if vacancy is None:  # ask, where there is someone to ask
                 if not sys.stdin.isatty():
                     raise deposit.DepositError("no terminal to ask: pass --vacancy or --no-vacancy (and --tip-changed if it did)")
@@ -50,4 +52,4 @@ def deposit_check(tip, profiles_root, vacancy, tip_changed, image, note, list_on
                                    deposit.Confirmation(vacancy, bool(tip_changed), image, note))
     except (ValueError, ProfileError) as exc:
         fail(str(exc))
-    console.print(f"experiment {experiment['number']} of tip {tip}: {state}")
+    say(f"experiment {experiment['number']} of tip {tip}: {state}")

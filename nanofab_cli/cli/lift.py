@@ -8,6 +8,7 @@ from pathlib import Path
 
 import click
 
+from nanofab_cli.cli import params
 from nanofab_cli.cli.console import LiftDisplay, console, fail, lift_summary_table
 
 
@@ -42,16 +43,17 @@ class ScriptOperator:
 @click.option("--replace-memory", is_flag=True, help="Allow --agent to replace an existing memory without asking.")
 @click.option("--profiles", "profiles_root", type=click.Path(path_type=Path, file_okay=False),
               envvar="NANOFAB_PROFILES", default="profiles", show_default=True, help="Profiles root (or $NANOFAB_PROFILES).")
-@click.option("--station", type=click.Path(path_type=Path, dir_okay=False, exists=True),
+@click.option("--station", type=params.STATION,
               help="Station configuration of real instruments; without it, the simulated microscope.")
-@click.option("--trajectory", type=click.Path(path_type=Path, dir_okay=False),
+@click.option("--trajectory", type=params.TRAJECTORY,
               help="Simulated microscope: corridor around this recorded trajectory (x y z in Å).")
-@click.option("--tip-strength", type=click.FloatRange(min=0, min_open=True), default=1.0, show_default=True,
+@click.option("--tip-strength", type=params.TIP_STRENGTH, default=1.0, show_default=True,
               help="Simulated microscope: multiplies both hose radii.")
-@click.option("--seed", type=int, default=0, show_default=True, help="Makes a simulated lift repeatable.")
-@click.option("--max-episodes", type=click.IntRange(min=1), default=150, show_default=True,
+@click.option("--seed", type=params.SEED, default=0, show_default=True, help="Makes a simulated lift repeatable.")
+@click.option("--max-episodes", type=params.EPISODES, default=150, show_default=True,
               help="Episodes before the experiment counts as an agent failure.")
-@click.option("--log", "log_path", type=click.Path(path_type=Path, dir_okay=False), help="Append every step as JSON lines.")
+@click.option("--log", "log_path", type=params.AppendFile(),
+              help="Append every step as JSON lines (a regular file, or a new one in an existing folder).")
 @click.option("--dry-run", is_flag=True, help="Real instruments: log every command that would be sent, send none.")
 @click.option("--on-pause", type=click.Choice(["quit", "resume", "discard"]), default="quit", show_default=True,
               help="Without a terminal: what a pause does.")

@@ -66,3 +66,41 @@ def test_no_such_tip_and_unreadable_image(tmp_path):
 def test_without_a_terminal_the_flags_must_answer(tmp_path):
     tip_with_successes(tmp_path)
     one_error_line(nanofab("deposit-check", "--tip", "D", "--profiles", str(tmp_path)), "--vacancy")
+
+
+def test_a_note_that_looks_like_markup_is_stored_and_listed_as_text(tmp_path):
+    tip_with_successes(tmp_path)
+    result = nanofab("deposit-check", "--tip", "D", "--profiles", str(tmp_path), "--vacancy", "--note", "[/]x [bold]")
+    assert result.returncode == 0, result.stderr
+    assert TipStore.for_tip(tmp_path, "D").load().experiments[1]["confirmation"]["note"] == "[/]x [bold]"
+    listing = nanofab("deposit-check", "--tip", "D", "--profiles", str(tmp_path), "--list")
+    assert listing.returncode == 0, listing.stderr
+    assert "[/]x [bold]" in listing.stdout
+
+
+def test_escape_sequences_in_a_stored_note_are_listed_as_escapes(tmp_path):
+    memory = tip_with_successes(tmp_path)
+    memory.experiments[0]["confirmation"] = {"vacancy": True, "tip_changed": False, "image": None,
+                                             "note": "\x1b]0;title\x07\x1b[31mred", "recorded": "t2"}
+    memory.experiments[1]["ended"] = "[/]t1"
+    TipStore.for_tip(tmp_path, "D").save(memory)
+    listing = nanofab("deposit-check", "--tip", "D", "--profiles", str(tmp_path), "--list", env={"COLUMNS": "300"})
+    assert listing.returncode == 0, listing.stderr
+    assert "\x1b" not in listing.stdout and "\x07" not in listing.stdout
+    assert "\\x1b]0;title\\x07\\x1b[31mred" in listing.stdout and "[/]t1" in listing.stdout
+    confirm = nanofab("deposit-check", "--tip", "D", "--profiles", str(tmp_path), "--vacancy")
+    assert confirm.returncode == 0, confirm.stderr
+    assert "at [/]t1" in confirm.stdout  # the line that names the success prints file text as text
+
+
+def test_an_image_is_a_regular_file(tmp_path):
+    import os
+
+    tip_with_successes(tmp_path)
+    before = TipStore.for_tip(tmp_path, "D").current_generation()
+    fifo = tmp_path / "image.fifo"
+    os.mkfifo(fifo)
+    for image in (str(fifo), "/dev/zero", str(tmp_path)):
+        one_error_line(nanofab("deposit-check", "--tip", "D", "--profiles", str(tmp_path), "--vacancy",
+                               "--image", image, timeout=30), "--image", "not a regular file")
+    assert TipStore.for_tip(tmp_path, "D").current_generation() == before

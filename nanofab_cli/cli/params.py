@@ -1,0 +1,232 @@
+"""The click parameter types the commands share: every option is checked here, once, where it enters.
+
+A value that does not fit is refused before anything starts, with the option's name and what it
+may hold (click turns `self.fail` into "Invalid value for '--seed': ...", and `main` into one
+`nanofab: error:` line with exit code 2). The types stand for classes of input: a count has a
+largest sensible value, a number must be finite, a file to read must be a regular file of a
+bounded size (a FIFO or /dev/zero would hang or fill the memory), a file to write must be a
+regular file or a new file in a folder that can be written (a write is tried).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import stat
+import tempfile
+from pathlib import Path
+
+import click
+
+from drivers.simulated.corridor import MAX_TRAJECTORY_BYTES  # --trajectory: the loader's own bound
+
+SEED_MAX = 2**63 - 1
+"""Seeds go to torch's Generator.manual_seed and numpy's SeedSequence/default_rng, which take 0 to 2**63 - 1 alike."""
+
+MAX_EPISODES = 10_000
+"""--max-episodes: the paper's limit is 150; a microscope does a few hundred episodes a day."""
+
+MAX_READINGS = 100_000
+"""calibrate --readings: 200 by default; a DMM reading takes milliseconds, so this is minutes to an hour."""
+
+MAX_SHARDS = 1_024
+"""simulate --shards: more shards than runs are never used, and each shard costs a process's start-up."""
+
+TIP_STRENGTH_MAX = 100.0
+"""--tip-strength multiplies the hose radii (0.75 and 1.75 Å); at 100 the corridor is wider than the lattice's reach."""
+
+MAX_NOTE_CHARS = 2_000
+"""deposit-check --note: a line or a paragraph."""
+
+MAX_IMAGE_BYTES = 200 * 2**20
+"""deposit-check --image: an STM image is a few MB; its SHA-256 is computed from the whole file in memory."""
+
+
+MAX_STATION_BYTES = 2**20
+"""--station: a station file is a few KB of YAML."""
+
+
+def file_kind(mode: int) -> str:
+    """What a stat mode is, in words: 'a regular file', 'a directory', 'a FIFO', 'a character device', ..."""
+    for test, name in ((stat.S_ISREG, "a regular file"), (stat.S_ISDIR, "a directory"), (stat.S_ISFIFO, "a FIFO"),
+                       (stat.S_ISCHR, "a character device"), (stat.S_ISBLK, "a block device"),
+                       (stat.S_ISSOCK, "a socket")):
+        if test(mode):
+            return name
+    return "not a regular file"
+
+
+def _megabytes(size: int) -> str:
+    return f"{size / 2**20:.0f} MB" if size >= 2**20 else f"{size} bytes"
+
+
+def _a(noun: str) -> str:
+    return f"an {noun}" if noun[:1] in "aeiou" else f"a {noun}"
+
+
+def input_file_problem(path: Path, what: str, max_bytes: int) -> str | None:
+    """Why `path` cannot be read as a `what` (None if it can): missing, not a regular file, or too large."""
+    try:
+        st = os.stat(path)  # follows a symlink: a link to a regular file is a regular file to read
+    except FileNotFoundError:
+        return f"no such {what}"
+    except OSError as exc:
+        return f"cannot be read ({exc.strerror or exc.__class__.__name__})"
+    if not stat.S_ISREG(st.st_mode):
+        return f"is {file_kind(st.st_mode)}, not a regular file; give the path of {_a(what)}"
+    if st.st_size > max_bytes:
+        return f"is {_megabytes(st.st_size)}, more than {_a(what)} may be ({_megabytes(max_bytes)})"
+    if not os.access(path, os.R_OK):
+        return "cannot be read (permission denied)"
+    return None
+
+
+def write_probe_problem(folder: Path) -> str | None:
+    """Write, sync and remove a small temporary file in `folder`: why that failed, or None."""
+    try:
+        with tempfile.NamedTemporaryFile(dir=folder, prefix=".nanofab-write-test.") as probe:
+            probe.write(b"nanofab write test\n")
+            probe.flush()
+            os.fsync(probe.fileno())
+    except OSError as exc:
+        return f"the folder {folder} cannot be written ({exc.strerror or exc.__class__.__name__})"
+    return None
+
+
+def append_file_problem(path: Path) -> str | None:
+    """Why lines could not be appended to `path` (None if they could): only a regular file, or a new one in a writable folder.
+
+    An existing file is opened for appending (nothing is written to it); for a new file a temporary
+    file is written in its folder and removed, and missing folders are created (a log may go into
+    the profiles folder that the lift is about to create). A character device such as /dev/full is
+    refused as not a regular file, so is a FIFO, which would block the run until something reads it.
+    """
+    try:
+        st = os.stat(path)
+    except FileNotFoundError:
+        st = None
+    except OSError as exc:  # e.g. a path through a file ("a/file/log"), or a loop of links
+        return f"cannot be written ({exc.strerror or exc.__class__.__name__})"
+    if st is not None:
+        if not stat.S_ISREG(st.st_mode):
+            return f"is {file_kind(st.st_mode)}, not a regular file; give a file, or a new path in a writable folder"
+        try:
+            with open(path, "ab"):
+                pass
+        except OSError as exc:
+            return f"cannot be written ({exc.strerror or exc.__class__.__name__})"
+        return None
+    folder = path.parent
+    existing = folder
+    while not existing.exists() and existing != existing.parent:
+        existing = existing.parent
+    if not existing.is_dir():
+        return f"cannot be written: {existing} is not a folder"
+    problem = write_probe_problem(existing)
+    if problem is None and existing != folder:
+        try:
+            folder.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            return f"the folder {folder} cannot be created ({exc.strerror or exc.__class__.__name__})"
+    return problem
+
+
+class Count(click.ParamType):
+    """A whole number from `minimum` to `maximum` (a bound of the quantity it counts)."""
+
+    name = "integer"
+
+    def __init__(self, minimum: int = 1, maximum: int | None = None, why: str = ""):
+        self.minimum, self.maximum, self.why = minimum, maximum, why
+
+    def convert(self, value, param, ctx):
+        if isinstance(value, int) and not isinstance(value, bool):
+            number = value
+        else:
+            try:
+                number = int(str(value).strip(), 10)
+            except ValueError:
+                self.fail(f"{value!r} is not a whole number", param, ctx)
+        if number < self.minimum or (self.maximum is not None and number > self.maximum):
+            limit = f"from {self.minimum} to {self.maximum}" if self.maximum is not None else f"of at least {self.minimum}"
+            self.fail(f"must be a whole number {limit}{self.why}, got {number}", param, ctx)
+        return number
+
+
+class FinitePositive(click.ParamType):
+    """A finite number above 0 and at most `maximum`: NaN and infinities are refused, not passed on to numpy."""
+
+    name = "number"
+
+    def __init__(self, maximum: float):
+        self.maximum = maximum
+
+    def convert(self, value, param, ctx):
+        try:
+            number = float(value)
+        except (TypeError, ValueError):
+            self.fail(f"{value!r} is not a number", param, ctx)
+        if not (math.isfinite(number) and 0 < number <= self.maximum):
+            self.fail(f"must be a finite positive number of at most {self.maximum:g}, got {value}", param, ctx)
+        return number
+
+
+class InputFile(click.ParamType):
+    """The path of a regular file of at most `max_bytes` to read (not a FIFO, a device or a folder)."""
+
+    name = "file"
+
+    def __init__(self, what: str, max_bytes: int):
+        self.what, self.max_bytes = what, max_bytes
+
+    def convert(self, value, param, ctx):
+        path = Path(value)
+        problem = input_file_problem(path, self.what, self.max_bytes)
+        if problem:
+            self.fail(f"{path}: {problem}", param, ctx)
+        return path
+
+
+class AppendFile(click.ParamType):
+    """The path of a file to append lines to: a regular file, or a new one in a folder that can be written."""
+
+    name = "file"
+
+    def convert(self, value, param, ctx):
+        path = Path(value)
+        problem = append_file_problem(path)
+        if problem:
+            self.fail(f"{path}: {problem}", param, ctx)
+        return path
+
+
+class OneLineText(click.ParamType):
+    """Text a person types, kept as typed: printable characters (tab allowed), valid UTF-8, at most `max_chars`."""
+
+    name = "text"
+
+    def __init__(self, max_chars: int):
+        self.max_chars = max_chars
+
+    def convert(self, value, param, ctx):
+        text = str(value)
+        if len(text) > self.max_chars:
+            self.fail(f"at most {self.max_chars} characters, got {len(text)}", param, ctx)
+        for character in text:
+            if 0xD800 <= ord(character) <= 0xDFFF:  # undecodable bytes of the command line (surrogateescape)
+                self.fail("is not valid UTF-8 text", param, ctx)
+            if character != "\t" and (ord(character) < 0x20 or 0x7F <= ord(character) <= 0x9F):
+                self.fail(f"holds the control character {character!r}; give one line of plain text", param, ctx)
+        return text
+
+
+SEED = Count(0, SEED_MAX, why=" (2**63 - 1)")
+"""--seed of lift, calibrate and simulate."""
+EPISODES = Count(1, MAX_EPISODES)
+"""--max-episodes of lift and simulate."""
+TIP_STRENGTH = FinitePositive(TIP_STRENGTH_MAX)
+"""--tip-strength of lift and simulate."""
+TRAJECTORY = InputFile("trajectory file", MAX_TRAJECTORY_BYTES)
+"""--trajectory of lift and simulate."""
+STATION = InputFile("station file", MAX_STATION_BYTES)
+"""--station of lift and calibrate."""
