@@ -6,23 +6,25 @@ from pathlib import Path
 
 import click
 
-from nanofab_cli.cli.console import SimulationProgress, console, fail, variant_table
+from nanofab_cli.cli import params
+from nanofab_cli.cli.console import SimulationProgress, console, fail, say, variant_table
 
 AGENT_CHOICES = ("both", "model-based", "rupture-avoidance", "baseline", "all")
 
 
 @click.command()
-@click.option("--runs", type=click.IntRange(min=1), default=80, show_default=True, help="Independent runs per agent.")
+@click.option("--runs", type=params.Count(1), default=80, show_default=True,
+              help="Independent runs per agent (bounded by the machine's memory; the limit is said when exceeded).")
 @click.option("--agent", "agent", type=click.Choice(AGENT_CHOICES), default="both", show_default=True,
               help="Agent variant; 'all' runs the four variants of Fig. 2D.")
-@click.option("--trajectory", type=click.Path(path_type=Path, dir_okay=False),
+@click.option("--trajectory", type=params.TRAJECTORY,
               help="Recorded successful trajectory (columns x y z in Å) to build the corridor around.")
-@click.option("--tip-strength", type=click.FloatRange(min=0, min_open=True), default=1.0, show_default=True,
+@click.option("--tip-strength", type=params.TIP_STRENGTH, default=1.0, show_default=True,
               help="Multiplies both hose radii: strong tips above 1, weak below.")
-@click.option("--max-episodes", type=click.IntRange(min=1), default=150, show_default=True,
+@click.option("--max-episodes", type=params.EPISODES, default=150, show_default=True,
               help="A run that has not succeeded after this many episodes is an agent failure.")
-@click.option("--seed", type=int, default=0, show_default=True, help="The same seed gives the same results.")
-@click.option("--shards", type=click.IntRange(min=1), default=2, show_default=True,
+@click.option("--seed", type=params.SEED, default=0, show_default=True, help="The same seed gives the same results.")
+@click.option("--shards", type=params.Count(1, params.MAX_SHARDS), default=2, show_default=True,
               help="Split the runs into this many independent batches, run in parallel on up to as many cores. "
                    "The results depend on --seed and --shards only, never on the machine.")
 @click.option("--paper-target", is_flag=True,
@@ -43,18 +45,42 @@ def simulate(runs, agent, trajectory, tip_strength, max_episodes, seed, shards, 
             job.check_writable(out)
         if save_agent is not None and len(settings.variants) != 1:
             raise ValueError("--save-agent needs a single --agent variant, not all")
+        settings.check_capacity()
     except (TrajectoryError, ValueError) as exc:
         fail(str(exc))
     source = "built-in trajectory" if trajectory is None else str(trajectory)
-    console.print(f"simulate: {runs} run(s) of {agent}, corridor around the {source}, tip strength {tip_strength:g}, seed {seed}")
+    say(f"simulate: {runs} run(s) of {agent}, corridor around the {source}, tip strength {tip_strength:g}, seed {seed}")
     with SimulationProgress(settings.variants, runs) as on_progress:
         outcome = job.run(settings, corridor, on_progress, save_agent_to=save_agent)
     console.print(variant_table(outcome.table_rows(), title=f"Episodes to success, {runs} runs (Fig. 2D)"))
-    if out is not None:
+    not_written = None if out is None else _write_results(outcome, out)
+    if save_agent is not None and outcome.saved_agent:
+        say(f"pretrained agent written to {save_agent}")
+    if not_written:
+        fail(not_written)
+    if save_agent is not None and not outcome.saved_agent:
+        fail(f"no run succeeded, so no agent was written to {save_agent}", code=1)
+
+
+def _write_results(outcome, out: Path) -> str | None:
+    """Write the results to `out`; if that fails (a disk filled up during the run), keep them elsewhere.
+
+    Returns None when `out` was written, else the error line, which says where the results went: a new
+    file in $TMPDIR or the current folder, or, if nothing can be written, stdout (printed here).
+    """
+    import json
+
+    from nanofab_cli.simulation.results import write_results_elsewhere
+
+    try:
         outcome.save(out)
-        console.print(f"results written to {out}")
-    if save_agent is not None:
-        if outcome.saved_agent:
-            console.print(f"pretrained agent written to {save_agent}")
-        else:
-            fail(f"no run succeeded, so no agent was written to {save_agent}", code=1)
+    except OSError as exc:
+        problem = f"{out}: the results could not be written ({exc.strerror or exc.__class__.__name__})"
+        document = outcome.document()
+        elsewhere = write_results_elsewhere(document, out)
+        if elsewhere is not None:
+            return f"{problem}; they were written to {elsewhere} instead"
+        click.echo(json.dumps(document))
+        return f"{problem}, nor anywhere else; they were printed on stdout above"
+    say(f"results written to {out}")
+    return None

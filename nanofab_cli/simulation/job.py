@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import math
 import os
+import stat
+import tempfile
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -10,10 +13,13 @@ from typing import Any, Callable
 
 from drivers.simulated.corridor import Corridor, builtin_trajectory, load_trajectory
 from nanofab_cli.agent import VARIANTS, AgentConfig
-from nanofab_cli.files import unwritable_reason
+from nanofab_cli.simulation import capacity
 from nanofab_cli.simulation.results import episode_statistics, results_document, write_json_atomically
 from nanofab_cli.simulation.runner import Progress, VariantResult, simulate_variant
 
+
+MAX_RUNS_PER_SHARD = 2**15
+"""The environment model tags each lattice key with its run's row in 15 bits (`agent.lattice.key`)."""
 
 RUN_SHARDS = 2
 """The runs of each variant are split into this many shards, computed in parallel on up to as many cores.
@@ -39,12 +45,28 @@ class SimulateSettings:
             raise ValueError(f"--runs must be at least 1, got {self.runs}")
         if self.max_episodes < 1:
             raise ValueError(f"--max-episodes must be at least 1, got {self.max_episodes}")
-        if not self.tip_strength > 0:
-            raise ValueError(f"--tip-strength must be positive, got {self.tip_strength}")
+        if not (math.isfinite(self.tip_strength) and self.tip_strength > 0):
+            raise ValueError(f"--tip-strength must be a finite positive number, got {self.tip_strength}")
         if self.shards < 1:
             raise ValueError(f"--shards must be at least 1, got {self.shards}")
+        if not 0 <= self.seed < 2**63:  # torch's and numpy's generators take 0 to 2**63 - 1 alike
+            raise ValueError(f"--seed must lie from 0 to 2**63 - 1, got {self.seed}")
         if self.agent != "all" and self.agent not in VARIANTS:
             raise ValueError(f"unknown agent {self.agent!r}; choose one of {', '.join(VARIANTS)} or all")
+
+    def check_capacity(self) -> None:
+        """Refuse more runs than the machine's available memory can hold, or than one shard can tag.
+
+        Checked just before the work (`simulate` does), not on construction, so that settings do not
+        depend on what else the machine is running."""
+        problem = capacity.runs_problem(capacity.Plan(self.runs, self.variants, self.max_episodes, self.shards,
+                                                      self.bounded_target))
+        if problem:
+            raise ValueError(problem)
+        per_shard = -(-self.runs // min(self.shards, self.runs))
+        if per_shard > MAX_RUNS_PER_SHARD:
+            raise ValueError(f"--runs {self.runs} in {self.shards} shard(s) is {per_shard} runs per shard, more than "
+                             f"{MAX_RUNS_PER_SHARD}; use more --shards")
 
     @property
     def variants(self) -> tuple[str, ...]:
@@ -63,13 +85,36 @@ def build_corridor(settings: SimulateSettings) -> Corridor:
 
 
 def check_writable(path: Path) -> None:
-    """Refuse, before any work, a results path that could not be written at the end."""
+    """Refuse, before any work, a results path that could not be written at the end: a real write is tried.
+
+    The results are written to a temporary file beside `path` and renamed into place, creating missing
+    folders; so `path` must be a regular file or new, and a temporary file is written, synced and
+    removed in its nearest existing folder. A disk that fills up during the run is still possible:
+    then `simulate` writes the results elsewhere (`results.write_results_elsewhere`).
+    """
     path = Path(path)
-    if path.is_dir():
-        raise ValueError(f"{path}: is a directory, not a results file")
-    reason = unwritable_reason(path)
-    if reason:
-        raise ValueError(f"{path}: {reason}")
+    try:
+        mode = os.stat(path).st_mode
+    except FileNotFoundError:
+        mode = None
+    except OSError as exc:  # a path through a file ("a/file/r.json"), a loop of links
+        raise ValueError(f"{path}: cannot be written ({exc.strerror or exc.__class__.__name__})") from None
+    if mode is not None and not stat.S_ISREG(mode):
+        kind = "a directory" if stat.S_ISDIR(mode) else "a FIFO" if stat.S_ISFIFO(mode) else "a device or special file"
+        raise ValueError(f"{path}: is {kind}, not a results file")
+    folder = path.parent
+    while not folder.exists() and folder != folder.parent:
+        folder = folder.parent
+    if not folder.is_dir():
+        raise ValueError(f"{path}: cannot be written: {folder} is not a folder")
+    try:
+        with tempfile.NamedTemporaryFile(dir=folder, prefix=f".{path.name}.write-test.") as probe:
+            probe.write(b"nanofab write test\n")
+            probe.flush()
+            os.fsync(probe.fileno())
+    except OSError as exc:
+        raise ValueError(f"{path}: cannot be written: a test file could not be written in {folder} "
+                         f"({exc.strerror or exc.__class__.__name__})") from None
 
 
 @dataclass

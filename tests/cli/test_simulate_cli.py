@@ -128,3 +128,124 @@ def test_paper_target_is_recorded_in_the_results(tmp_path):
                      "--out", str(out))
     assert result.returncode == 0, result.stderr
     assert read_results(out)["settings"]["bounded_target"] is False
+
+
+TINY = ["simulate", "--runs", "2", "--max-episodes", "3", "--shards", "1", "--tip-strength", "2.5"]
+
+
+def run_in_process(capsys, *argv):
+    from nanofab_cli.cli import main
+
+    try:
+        main(list(argv))
+        code = 0
+    except SystemExit as exc:
+        code = exc.code
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+@pytest.fixture
+def full_disk_at(monkeypatch):
+    """Writing the results file to the given path fails as on a full disk (root ignores chmod, so no folder will do)."""
+    import errno
+
+    from nanofab_cli.simulation import results
+
+    real = results.write_atomically
+    targets = []
+
+    def write(path, data):
+        if path in targets:
+            raise OSError(errno.ENOSPC, "No space left on device")
+        return real(path, data)
+
+    monkeypatch.setattr(results, "write_atomically", write)
+    return targets
+
+
+def test_a_full_disk_at_the_end_keeps_the_results_in_a_temporary_file(tmp_path, monkeypatch, capsys, full_disk_at):
+    import tempfile
+
+    fallback_dir = tmp_path / "tmp"
+    fallback_dir.mkdir()
+    monkeypatch.setattr(tempfile, "tempdir", str(fallback_dir))
+    out = tmp_path / "r.json"
+    full_disk_at.append(out)
+    code, stdout, err = run_in_process(capsys, *TINY, "--out", str(out))
+    lines = err.strip().splitlines()
+    assert code == 2 and len(lines) == 1, err
+    (kept,) = fallback_dir.iterdir()
+    assert lines[0] == f"nanofab: error: {out}: the results could not be written (No space left on device); " \
+                       f"they were written to {kept} instead"
+    assert not out.exists()
+    document = read_results(kept)
+    assert len(document["variants"][0]["runs"]) == 2 and document["settings"]["max_episodes"] == 3
+
+
+def test_when_nothing_can_be_written_the_results_are_printed(tmp_path, monkeypatch, capsys, full_disk_at):
+    import json
+    import tempfile
+
+    from nanofab_cli.simulation import results
+
+    def no_space(*args, **kwargs):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(results.tempfile, "mkstemp", no_space)  # $TMPDIR and the current folder are full too
+    out = tmp_path / "r.json"
+    full_disk_at.append(out)
+    code, stdout, err = run_in_process(capsys, *TINY, "--out", str(out))
+    assert code == 2 and len(err.strip().splitlines()) == 1 and "printed on stdout" in err, err
+    printed = next(line for line in stdout.splitlines() if line.startswith("{"))
+    assert len(json.loads(printed)["variants"][0]["runs"]) == 2
+    assert tempfile.gettempdir() and not out.exists()
+
+
+def test_a_folder_that_cannot_be_written_is_refused_before_any_run(tmp_path, monkeypatch, capsys):
+    from nanofab_cli.simulation import job
+
+    def no_space(*args, **kwargs):
+        raise OSError(28, "No space left on device")
+
+    def must_not_run(*args, **kwargs):
+        raise AssertionError("the simulation started although its results could not be written")
+
+    monkeypatch.setattr(job.tempfile, "NamedTemporaryFile", no_space)
+    monkeypatch.setattr(job, "run", must_not_run)
+    code, stdout, err = run_in_process(capsys, *TINY, "--out", str(tmp_path / "r.json"))
+    assert code == 2 and err.strip().splitlines() == [
+        f"nanofab: error: {tmp_path / 'r.json'}: cannot be written: a test file could not be written in {tmp_path} "
+        "(No space left on device)"]
+    assert list(tmp_path.iterdir()) == []  # the write test left nothing behind
+
+
+def test_the_write_test_leaves_nothing_behind(tmp_path, capsys):
+    out = tmp_path / "new" / "r.json"
+    code, stdout, err = run_in_process(capsys, *TINY, "--out", str(out))
+    assert code == 0, err
+    assert sorted(p.name for p in out.parent.iterdir()) == ["r.json"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["new"]
+
+
+def test_a_trajectory_path_that_looks_like_markup_is_printed_as_text(tmp_path):
+    folder = tmp_path / "[red]x"  # as markup, the brackets would vanish
+    folder.mkdir()
+    trajectory = folder / "t.txt"
+    trajectory.write_text("0 0 0\n-2 -2 2\n-7 -7 10\n-11 -11 16\n")
+    result = nanofab("simulate", "--runs", "1", "--max-episodes", "1", "--shards", "1", "--trajectory", str(trajectory))
+    assert result.returncode == 0, result.stderr
+    assert f"corridor around the {trajectory}" in result.stdout
+
+
+def test_the_seed_bound_is_the_one_simulate_checks():
+    import math
+
+    from nanofab_cli.cli import params
+    from nanofab_cli.simulation.job import SimulateSettings
+
+    SimulateSettings(runs=1, seed=params.SEED_MAX)
+    with pytest.raises(ValueError, match="--seed"):
+        SimulateSettings(runs=1, seed=params.SEED_MAX + 1)
+    with pytest.raises(ValueError, match="finite"):
+        SimulateSettings(runs=1, tip_strength=math.inf)
