@@ -45,6 +45,8 @@ def simulate(runs, agent, trajectory, tip_strength, max_episodes, seed, shards, 
             job.check_writable(out)
         if save_agent is not None and len(settings.variants) != 1:
             raise ValueError("--save-agent needs a single --agent variant, not all")
+        if save_agent is not None:
+            job.check_writable(Path(save_agent) / "CURRENT")  # the profile's pointer file, written last
         settings.check_capacity()
     except (TrajectoryError, ValueError) as exc:
         fail(str(exc))

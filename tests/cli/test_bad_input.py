@@ -58,6 +58,8 @@ CASES = [
     ("simulate --trajectory /dev/zero", ["--trajectory", "character device"]),
     ("simulate --out {fifo}", ["{fifo}", "FIFO"]),
     ("simulate --out /dev/full", ["/dev/full", "not a results file"]),
+    ("simulate --save-agent /proc/pretrained", ["/proc/pretrained", "cannot be written"]),
+    ("simulate --save-agent {file}", ["a-file", "is a file"]),
     ("report {fifo}", ["{fifo}", "not a regular file"]),
     ("report /dev/zero", ["/dev/zero", "not a regular file"]),
     ("report {deep}", ["deep.json", "nested too deeply"]),
