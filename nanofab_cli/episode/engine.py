@@ -330,7 +330,6 @@ class LiftEngine:
         self.agent.end_episode()
         self.agent.train()
         record = self._episode["record"]
-        experiment = self.experiment
         finished = record["outcome"] == "success" or record["episode"] >= self.max_episodes
         if record["episode"] in VALUE_SNAPSHOT_EPISODES or finished:
             record["value_snapshot_params"] = [round(v, 7) for v in self.agent.params[0].tolist()]
