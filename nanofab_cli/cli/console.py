@@ -39,8 +39,12 @@ def say(message: Any) -> None:
 
 
 def fail(message: str, code: int = 2) -> None:
-    """One clear line on stderr and a non-zero exit, no traceback."""
-    error_console.print(f"nanofab: error: {plain(message)}", markup=False, soft_wrap=True)
+    """One clear line on stderr and a non-zero exit, no traceback.
+
+    A message of several problems (a station file's StationError lists one per line) is joined with '; '.
+    """
+    problems = [line.strip() for line in str(message).splitlines() if line.strip()]
+    error_console.print(f"nanofab: error: {plain('; '.join(problems))}", markup=False, soft_wrap=True)
     sys.exit(code)
 
 

@@ -70,4 +70,12 @@ def test_say_and_fail_print_one_line_of_text(monkeypatch, capsys):
         ui.fail("bad [/]x\nsecond \x1b[31mline")
     assert exit_.value.code == 2
     err = capsys.readouterr().err
-    assert err.count("\n") == 1 and err.startswith("nanofab: error: bad [/]x\\nsecond \\x1b[31mline")
+    assert err.count("\n") == 1 and err.startswith("nanofab: error: bad [/]x; second \\x1b[31mline")
+
+
+def test_a_failure_of_several_problems_is_one_line_of_them_all(capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        ui.fail("station.yaml: axes.x.min_volts: missing\nstation.yaml: axes.y.channel: missing\n", code=2)
+    assert exit_info.value.code == 2
+    lines = [line for line in capsys.readouterr().err.splitlines() if line.strip()]
+    assert lines == ["nanofab: error: station.yaml: axes.x.min_volts: missing; station.yaml: axes.y.channel: missing"]
