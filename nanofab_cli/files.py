@@ -100,12 +100,35 @@ def read_regular_file(path: Path, follow_links: bool = False) -> bytes:
         os.close(fd)
 
 
+def nearest_existing(path: Path) -> Path:
+    """`path` itself if it exists, else the nearest of its parent folders that does."""
+    existing = Path(path)
+    while not existing.exists() and existing != existing.parent:
+        existing = existing.parent
+    return existing
+
+
+def write_test_problem(folder: Path) -> str | None:
+    """Write, sync and remove a small temporary file in `folder`: why that failed (its strerror), or None.
+
+    A real write, because os.access says yes to root everywhere, /proc included, and knows nothing
+    of a full disk or a read-only mount.
+    """
+    try:
+        with tempfile.NamedTemporaryFile(dir=folder, prefix=".nanofab-write-test.") as probe:
+            probe.write(b"nanofab write test\n")
+            probe.flush()
+            os.fsync(probe.fileno())
+    except OSError as exc:
+        return exc.strerror or exc.__class__.__name__
+    return None
+
+
 def unwritable_reason(path: Path) -> str | None:
     """Why `path` could not be created and written later (None if it could): checked before any work."""
     path = Path(path)
-    existing = path.parent if str(path.parent) else Path(".")
-    while not existing.exists():
-        existing = existing.parent
-    if not existing.is_dir() or not os.access(existing, os.W_OK | os.X_OK):
-        return f"the folder {existing} cannot be written"
-    return None
+    existing = nearest_existing(path.parent if str(path.parent) else Path("."))
+    if not existing.is_dir():
+        return f"{existing} is not a folder"
+    problem = write_test_problem(existing)
+    return None if problem is None else f"the folder {existing} cannot be written ({problem})"

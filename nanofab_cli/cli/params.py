@@ -13,11 +13,11 @@ from __future__ import annotations
 import math
 import os
 import stat
-import tempfile
 from pathlib import Path
 
 import click
 
+from nanofab_cli.files import nearest_existing, write_test_problem
 from drivers.simulated.corridor import MAX_TRAJECTORY_BYTES  # --trajectory: the loader's own bound
 
 SEED_MAX = 2**63 - 1
@@ -81,18 +81,6 @@ def input_file_problem(path: Path, what: str, max_bytes: int) -> str | None:
     return None
 
 
-def write_probe_problem(folder: Path) -> str | None:
-    """Write, sync and remove a small temporary file in `folder`: why that failed, or None."""
-    try:
-        with tempfile.NamedTemporaryFile(dir=folder, prefix=".nanofab-write-test.") as probe:
-            probe.write(b"nanofab write test\n")
-            probe.flush()
-            os.fsync(probe.fileno())
-    except OSError as exc:
-        return f"the folder {folder} cannot be written ({exc.strerror or exc.__class__.__name__})"
-    return None
-
-
 def append_file_problem(path: Path) -> str | None:
     """Why lines could not be appended to `path` (None if they could): only a regular file, or a new one in a writable folder.
 
@@ -117,18 +105,18 @@ def append_file_problem(path: Path) -> str | None:
             return f"cannot be written ({exc.strerror or exc.__class__.__name__})"
         return None
     folder = path.parent
-    existing = folder
-    while not existing.exists() and existing != existing.parent:
-        existing = existing.parent
+    existing = nearest_existing(folder)
     if not existing.is_dir():
         return f"cannot be written: {existing} is not a folder"
-    problem = write_probe_problem(existing)
-    if problem is None and existing != folder:
+    problem = write_test_problem(existing)
+    if problem is not None:
+        return f"the folder {existing} cannot be written ({problem})"
+    if existing != folder:
         try:
             folder.mkdir(parents=True, exist_ok=True)
         except OSError as exc:
             return f"the folder {folder} cannot be created ({exc.strerror or exc.__class__.__name__})"
-    return problem
+    return None
 
 
 class Count(click.ParamType):

@@ -6,7 +6,6 @@ import contextlib
 import math
 import os
 import stat
-import tempfile
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -15,6 +14,7 @@ from typing import Any, Callable, Iterator
 from drivers.signals import Stopped, stop_signals
 from drivers.simulated.corridor import Corridor, builtin_trajectory, load_trajectory
 from nanofab_cli.agent import VARIANTS, AgentConfig
+from nanofab_cli.files import nearest_existing, write_test_problem
 from nanofab_cli.simulation import capacity
 from nanofab_cli.simulation.results import episode_statistics, results_document, write_json_atomically
 from nanofab_cli.simulation.runner import Progress, VariantResult, simulate_variant
@@ -104,19 +104,12 @@ def check_writable(path: Path) -> None:
     if mode is not None and not stat.S_ISREG(mode):
         kind = "a directory" if stat.S_ISDIR(mode) else "a FIFO" if stat.S_ISFIFO(mode) else "a device or special file"
         raise ValueError(f"{path}: is {kind}, not a results file")
-    folder = path.parent
-    while not folder.exists() and folder != folder.parent:
-        folder = folder.parent
+    folder = nearest_existing(path.parent)
     if not folder.is_dir():
         raise ValueError(f"{path}: cannot be written: {folder} is not a folder")
-    try:
-        with tempfile.NamedTemporaryFile(dir=folder, prefix=f".{path.name}.write-test.") as probe:
-            probe.write(b"nanofab write test\n")
-            probe.flush()
-            os.fsync(probe.fileno())
-    except OSError as exc:
-        raise ValueError(f"{path}: cannot be written: a test file could not be written in {folder} "
-                         f"({exc.strerror or exc.__class__.__name__})") from None
+    problem = write_test_problem(folder)
+    if problem is not None:
+        raise ValueError(f"{path}: cannot be written: a test file could not be written in {folder} ({problem})")
 
 
 @dataclass

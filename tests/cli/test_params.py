@@ -5,6 +5,7 @@ import os
 import click
 import pytest
 
+from nanofab_cli import files
 from nanofab_cli.cli import params
 
 
@@ -97,7 +98,7 @@ def test_a_failing_write_test_is_refused(tmp_path, monkeypatch):
     def full(*args, **kwargs):
         raise OSError(28, "No space left on device")
 
-    monkeypatch.setattr(params.tempfile, "NamedTemporaryFile", full)
+    monkeypatch.setattr(files.tempfile, "NamedTemporaryFile", full)
     refused(params.AppendFile(), str(tmp_path / "new.log"), "No space left on device")
 
 

@@ -280,6 +280,7 @@ def test_when_nothing_can_be_written_the_results_are_printed(tmp_path, monkeypat
 
 
 def test_a_folder_that_cannot_be_written_is_refused_before_any_run(tmp_path, monkeypatch, capsys):
+    from nanofab_cli import files
     from nanofab_cli.simulation import job
 
     def no_space(*args, **kwargs):
@@ -288,7 +289,7 @@ def test_a_folder_that_cannot_be_written_is_refused_before_any_run(tmp_path, mon
     def must_not_run(*args, **kwargs):
         raise AssertionError("the simulation started although its results could not be written")
 
-    monkeypatch.setattr(job.tempfile, "NamedTemporaryFile", no_space)
+    monkeypatch.setattr(files.tempfile, "NamedTemporaryFile", no_space)
     monkeypatch.setattr(job, "run", must_not_run)
     code, stdout, err = run_in_process(capsys, *TINY, "--out", str(tmp_path / "r.json"))
     assert code == 2 and err.strip().splitlines() == [
