@@ -7,7 +7,7 @@ from pathlib import Path
 import click
 
 from nanofab_cli.cli import params
-from nanofab_cli.cli.console import calibration_table, console, fail
+from nanofab_cli.cli.console import calibration_table, console, fail, say
 from nanofab_cli.cli.stopping import end, quietly, stopped_line
 
 
@@ -62,7 +62,7 @@ def calibrate(tip, station, profiles_root, readings, seed, dry_run) -> None:
         except (ValueError, ProfileError, DriverError, CalibrationError) as exc:
             fail(str(exc))
         quietly(lambda: console.print(calibration_table(tip, report)))
-        quietly(lambda: console.print(f"stored in {path}", soft_wrap=True))  # a path broken over lines cannot be copied
+        quietly(lambda: say(f"stored in {path}"))  # one line, as text: a path broken over lines cannot be copied
 
 
 def _load_station(path):

@@ -8,7 +8,7 @@ from pathlib import Path
 import click
 
 from nanofab_cli.cli import params
-from nanofab_cli.cli.console import LiftDisplay, console, fail, lift_summary_table
+from nanofab_cli.cli.console import LiftDisplay, console, fail, lift_summary_table, say
 from nanofab_cli.cli.stopping import end, quiet_observer, quietly, silence_terminal, stopped_line
 
 
@@ -17,12 +17,11 @@ class TerminalOperator:
 
     def choose(self, reason, last_episode):
         try:
-            console.print(f"[bold]paused[/bold]: {reason}. The tip is at the origin and everything is saved "
-                          "(Ctrl-C again: stop).")
+            say(f"paused: {reason}. The tip is at the origin and everything is saved (Ctrl-C again: stop).")
             choices = ["resume", "quit"] + (["discard"] if last_episode else [])
             if last_episode:
-                console.print(f"  discard = forget episode {last_episode['episode']} ({last_episode['outcome']} "
-                              f"after {last_episode['steps']} steps), e.g. because the tip apex changed")
+                say(f"  discard = forget episode {last_episode['episode']} ({last_episode['outcome']} "
+                    f"after {last_episode['steps']} steps), e.g. because the tip apex changed")
             return click.prompt("resume, discard or quit?", type=click.Choice(choices), default="resume")
         except click.exceptions.Abort:  # end of input (Ctrl-D, a closed stdin): nobody to answer
             return "quit"
@@ -91,7 +90,7 @@ def lift(tip, agent, replace_memory, profiles_root, station, trajectory, tip_str
     except (ValueError, TrajectoryError, ProfileError, DriverError) as exc:
         fail(str(exc))
     for note in opened.notes:
-        console.print(note)
+        say(note)
     # From here on every stop signal (Ctrl-C, SIGTERM, SIGHUP, SIGQUIT) is a request the engine takes at
     # its next checkpoint; none ends the process where it stands. They stay routed so until the exit:
     # one that comes after the run has ended changes nothing.
