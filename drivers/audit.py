@@ -3,8 +3,11 @@
 from __future__ import annotations
 
 import datetime as _dt
+import os
 import threading
 from pathlib import Path
+
+from drivers.errors import DriverError
 
 
 class AuditLog:
@@ -15,8 +18,16 @@ class AuditLog:
         self._lock = threading.Lock()
         self._file = None
         if self.path is not None:
-            self.path.parent.mkdir(parents=True, exist_ok=True)
-            self._file = open(self.path, "a", buffering=1)
+            # Never through a link: a link planted at the log's name would have the commands appended to
+            # (and so written into) whatever file it points at.
+            flags = os.O_WRONLY | os.O_APPEND | os.O_CREAT | os.O_NOFOLLOW | os.O_CLOEXEC
+            try:
+                self.path.parent.mkdir(parents=True, exist_ok=True)
+                fd = os.open(self.path, flags, 0o644)
+            except OSError as exc:
+                reason = "it is a symbolic link; remove it" if os.path.islink(self.path) else exc.strerror
+                raise DriverError(f"{self.path}: the audit log cannot be opened ({reason}); nothing was sent") from None
+            self._file = os.fdopen(fd, "a", buffering=1)
 
     def record(self, instrument: str, command: str) -> None:
         if self._file is None:
