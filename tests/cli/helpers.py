@@ -20,3 +20,16 @@ def one_error_line(result, *fragments):
     assert "Traceback" not in result.stderr + result.stdout
     for fragment in fragments:
         assert fragment in lines[0], (fragment, lines[0])
+
+
+def run_in_process(capsys, *argv):
+    """Run the console entry point in this process (so a test can monkeypatch it): (exit code, stdout, stderr)."""
+    from nanofab_cli.cli import main
+
+    try:
+        main(list(argv))
+        code = 0
+    except SystemExit as exc:
+        code = exc.code
+    out, err = capsys.readouterr()
+    return code, out, err

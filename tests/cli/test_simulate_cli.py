@@ -11,7 +11,7 @@ import time
 import pytest
 
 from nanofab_cli.simulation.results import read_results
-from tests.cli.helpers import nanofab, one_error_line
+from tests.cli.helpers import nanofab, one_error_line, run_in_process
 
 QUICK = ["--tip-strength", "2.5", "--max-episodes", "30"]
 
@@ -208,18 +208,6 @@ def test_the_shard_workers_stop_within_seconds_when_their_parent_is_killed_or_te
         assert lines == ["nanofab: error: aborted: terminated (SIGTERM); nothing was written"], stderr
         assert "Traceback" not in stdout + stderr
 TINY = ["simulate", "--runs", "2", "--max-episodes", "3", "--shards", "1", "--tip-strength", "2.5"]
-
-
-def run_in_process(capsys, *argv):
-    from nanofab_cli.cli import main
-
-    try:
-        main(list(argv))
-        code = 0
-    except SystemExit as exc:
-        code = exc.code
-    out, err = capsys.readouterr()
-    return code, out, err
 
 
 @pytest.fixture

@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 from matplotlib.image import imread
 
-from nanofab_cli.cli import main
 from nanofab_cli.report import job
 from nanofab_cli.simulation.results import SCHEMA, episode_statistics
+from tests.cli.helpers import run_in_process
 
 SUCCESS_STEPS = 140
 
@@ -73,18 +73,8 @@ def results_file(tmp_path_factory):
     return path_
 
 
-def run_cli(capsys, *argv):
-    try:
-        main(list(argv))
-        code = 0
-    except SystemExit as exc:
-        code = exc.code
-    out, err = capsys.readouterr()
-    return code, out, err
-
-
 def test_table_lists_variants_in_the_papers_order_with_their_counts(results_file, capsys):
-    code, out, err = run_cli(capsys, "report", str(results_file))
+    code, out, err = run_in_process(capsys, "report", str(results_file))
     assert code == 0, err
     both, baseline = out.index("both"), out.index("baseline")
     assert both < baseline
@@ -94,7 +84,7 @@ def test_table_lists_variants_in_the_papers_order_with_their_counts(results_file
 
 
 def test_json_holds_the_statistics_of_every_variant(results_file, capsys):
-    code, out, err = run_cli(capsys, "report", str(results_file), "--format", "json")
+    code, out, err = run_in_process(capsys, "report", str(results_file), "--format", "json")
     assert code == 0, err
     document = json.loads(out)
     groups = {g["name"]: g for g in document["groups"]}
@@ -116,7 +106,7 @@ def test_json_holds_the_statistics_of_every_variant(results_file, capsys):
 
 def test_out_writes_the_five_figures_and_prints_their_paths(results_file, tmp_path, capsys):
     out_dir = tmp_path / "figs" / "new"
-    code, out, err = run_cli(capsys, "report", str(results_file), "--out", str(out_dir))
+    code, out, err = run_in_process(capsys, "report", str(results_file), "--out", str(out_dir))
     assert code == 0, err
     names = sorted(p.name for p in out_dir.iterdir())
     assert names == sorted(job.FIGURE_NAMES.values())
@@ -129,7 +119,7 @@ def test_out_writes_the_five_figures_and_prints_their_paths(results_file, tmp_pa
 def test_json_with_out_stays_valid_json_and_lists_the_figures(results_file, tmp_path, capsys, monkeypatch):
     drawn = [tmp_path / name for name in job.FIGURE_NAMES.values()]
     monkeypatch.setattr(job, "write_figures", lambda stats, out_dir: drawn)  # drawing is tested above
-    code, out, err = run_cli(capsys, "report", str(results_file), "--format", "json", "--out", str(tmp_path))
+    code, out, err = run_in_process(capsys, "report", str(results_file), "--format", "json", "--out", str(tmp_path))
     assert code == 0, err
     assert json.loads(out)["figures"] == [str(p) for p in drawn]
 
@@ -144,44 +134,44 @@ def _one_error_line(code, out, err, *words):
 
 
 def test_missing_file_is_one_line_and_exit_2(tmp_path, capsys):
-    _one_error_line(*run_cli(capsys, "report", str(tmp_path / "nope.json")), "nope.json")
+    _one_error_line(*run_in_process(capsys, "report", str(tmp_path / "nope.json")), "nope.json")
 
 
 def test_a_file_that_is_not_a_results_file_is_refused(tmp_path, capsys):
     other = tmp_path / "other.json"
     other.write_text(json.dumps({"schema": "something/1"}))
-    _one_error_line(*run_cli(capsys, "report", str(other)), "other.json", "schema")
+    _one_error_line(*run_in_process(capsys, "report", str(other)), "other.json", "schema")
     garbage = tmp_path / "garbage.json"
     garbage.write_text("{not json")
-    _one_error_line(*run_cli(capsys, "report", str(garbage)), "garbage.json")
+    _one_error_line(*run_in_process(capsys, "report", str(garbage)), "garbage.json")
 
 
 def test_a_results_file_with_missing_fields_is_refused(tmp_path, capsys):
     broken = tmp_path / "broken.json"
     broken.write_text(json.dumps({"schema": SCHEMA, "settings": {}, "variants": [{"variant": "both", "runs": [{"run": 0}]}]}))
-    _one_error_line(*run_cli(capsys, "report", str(broken)), "broken.json", "episode_lengths")
+    _one_error_line(*run_in_process(capsys, "report", str(broken)), "broken.json", "episode_lengths")
 
 
 def test_an_unwritable_out_is_refused_before_any_work(results_file, tmp_path, capsys):
     a_file = tmp_path / "taken"
     a_file.write_text("")
-    _one_error_line(*run_cli(capsys, "report", str(results_file), "--out", str(a_file)), "taken")
+    _one_error_line(*run_in_process(capsys, "report", str(results_file), "--out", str(a_file)), "taken")
     if os.geteuid() != 0:  # root may write anywhere
         locked = tmp_path / "locked"
         locked.mkdir(mode=0o500)
-        _one_error_line(*run_cli(capsys, "report", str(results_file), "--out", str(locked / "figs")), "locked")
+        _one_error_line(*run_in_process(capsys, "report", str(results_file), "--out", str(locked / "figs")), "locked")
 
 
 def test_tips_without_profiles_are_refused_with_one_clear_line(results_file, capsys, tmp_path):
-    _one_error_line(*run_cli(capsys, "report", "--tip", "D", "--profiles", str(tmp_path)), "no such tip 'D'")
-    _one_error_line(*run_cli(capsys, "report", "--tips", "D", "E", "F", "--profiles", str(tmp_path)), "no such tip 'D'")
+    _one_error_line(*run_in_process(capsys, "report", "--tip", "D", "--profiles", str(tmp_path)), "no such tip 'D'")
+    _one_error_line(*run_in_process(capsys, "report", "--tips", "D", "E", "F", "--profiles", str(tmp_path)), "no such tip 'D'")
 
 
 def test_sources_must_be_one_results_file_or_tips(results_file, capsys):
-    _one_error_line(*run_cli(capsys, "report", str(results_file), "--tip", "D"), "not both")
-    _one_error_line(*run_cli(capsys, "report", "--tips"), "names of the tips")
-    _one_error_line(*run_cli(capsys, "report", str(results_file), str(results_file)), "one results file")
-    _one_error_line(*run_cli(capsys, "report"), "nothing to report")
+    _one_error_line(*run_in_process(capsys, "report", str(results_file), "--tip", "D"), "not both")
+    _one_error_line(*run_in_process(capsys, "report", "--tips"), "names of the tips")
+    _one_error_line(*run_in_process(capsys, "report", str(results_file), str(results_file)), "one results file")
+    _one_error_line(*run_in_process(capsys, "report"), "nothing to report")
 
 
 def test_tables_and_json_do_not_load_matplotlib(results_file):
