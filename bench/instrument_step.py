@@ -122,7 +122,7 @@ def main() -> None:
     z = station.axes["z"].limits
     where = "in this process" if args.in_process else "in its own process"
     print(f"virtual lab {where}; one episode step ({ACTION_ANGSTROM} Å in z + one current reading), {args.steps} steps, "
-          f"z: {z.max_step_volts:g} V/write at {z.max_slew_volts_per_s:g} V/s, settle {z.settle_s:g} s")
+          f"z: {z.max_step:g} V/write at {z.max_slew_per_s:g} V/s, settle {z.settle_s:g} s")
     print(report("virtual lab, whole step", totals))
     print(report("  of which envelope waits (slew, settle)", waits))
     print(report("  of which instrument I/O", io))

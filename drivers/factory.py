@@ -16,7 +16,7 @@ from drivers.current_readout import CurrentReadout
 from drivers.keysight_b2900 import B2900Source
 from drivers.keysight_dmm import READ as KEYSIGHT_READ
 from drivers.keysight_dmm import KeysightDmm
-from drivers.protocols import JunctionReadout, Positioner, VoltageSource
+from drivers.protocols import JunctionReadout, Positioner, SetpointSource
 from drivers.safety import Axis, ChannelLimits, OffsetEnvelope, PiezoPositioner
 from drivers.scpi_generic import GenericDmm, GenericSource
 from drivers.simulated.corridor import Corridor, builtin_trajectory
@@ -31,9 +31,9 @@ log = logging.getLogger(__name__)
 # the 140 lateral steps (42 Å) an episode can take, and -2.5 to 20 Å in z.
 SIMULATED_ANGSTROM_PER_VOLT = {"x": 20.0, "y": 20.0, "z": 5.0}
 SIMULATED_LIMITS = {
-    "x": ChannelLimits(-2.5, 2.5, max_step_volts=0.01, max_slew_volts_per_s=1.0),
-    "y": ChannelLimits(-2.5, 2.5, max_step_volts=0.01, max_slew_volts_per_s=1.0),
-    "z": ChannelLimits(-0.5, 4.0, max_step_volts=0.01, max_slew_volts_per_s=1.0),
+    "x": ChannelLimits(-2.5, 2.5, max_step=0.01, max_slew_per_s=1.0),
+    "y": ChannelLimits(-2.5, 2.5, max_step=0.01, max_slew_per_s=1.0),
+    "z": ChannelLimits(-0.5, 4.0, max_step=0.01, max_slew_per_s=1.0),
 }
 
 
@@ -55,7 +55,7 @@ class Microscope:
     readout: JunctionReadout
     description: str
     simulated: bool
-    sources: list[VoltageSource] = field(default_factory=list)
+    sources: list[SetpointSource] = field(default_factory=list)
     closers: list[Callable[[], None]] = field(default_factory=list)
     """Released after the sources: the readout's instruments, the audit log."""
     settings: dict[str, Any] = field(default_factory=dict)
@@ -154,13 +154,13 @@ def open_instruments(
         for name in station.source_instruments():
             inst = station.instruments[name]
             axes = [a for a in station.axes.values() if a.instrument == name]
-            limit_volts = {a.channel: max(abs(a.limits.min_volts), abs(a.limits.max_volts)) for a in axes}
+            limit_volts = {a.channel: max(abs(a.limits.minimum), abs(a.limits.maximum)) for a in axes}
             transport, identity = connect(inst)  # a dry run finds every output off
             if inst.driver == "keysight_b2900":
                 source = B2900Source(transport, limit_volts, identity)
             else:
                 source = GenericSource(transport, inst.commands, limit_volts,
-                                       {a.channel: a.limits.resolution_volts for a in axes})
+                                       {a.channel: a.limits.resolution for a in axes})
             source.configure()
             for a in axes:
                 routes[a.channel_id] = (source, a.channel)

@@ -1,4 +1,4 @@
-"""Keysight B2900 family (B2901/B2902/B2911/B2912/B2961/B2962, A and B) as the piezo-offset VoltageSource.
+"""Keysight B2900 family (B2901/B2902/B2911/B2912/B2961/B2962, A and B) as the piezo-offset setpoint source (in V).
 
 Commands from the B2900 SCPI command reference. Each channel used for an offset is put in voltage
 mode on a fixed range that covers its limits (an auto-range change glitches the output), and its
@@ -56,7 +56,9 @@ def _on(reply: str) -> bool:
 
 
 class B2900Source:
-    """The VoltageSource of one B2900: channels are the station's channel numbers, as strings."""
+    """The SetpointSource of one B2900, in V: channels are the station's channel numbers, as strings."""
+
+    unit = "V"
 
     def __init__(
         self,
@@ -104,10 +106,10 @@ class B2900Source:
             check_errors(self.transport, after=f"the configuration of channel {channel}")
             log.info("%s: channel %s ready (output was %s)", self.name, channel, "on" if output_on else "off")
 
-    def write_voltage(self, channel: str, volts: float, confirm: bool = True) -> None:
+    def write_setpoint(self, channel: str, volts: float, confirm: bool = True) -> None:
         """Set one output (only `OffsetEnvelope` calls this); refused here too outside the channel's range.
 
-        `confirm=False`: the write alone, without the error query (see VoltageSource.write_voltage).
+        `confirm=False`: the write alone, without the error query (see SetpointSource.write_setpoint).
         """
         if channel not in self._range_volts:
             raise LimitError(f"{self.name}: channel {channel} is not an offset channel")
@@ -118,7 +120,7 @@ class B2900Source:
         if confirm and self.confirm_writes:
             check_errors(self.transport, after=command)
 
-    def read_voltage(self, channel: str) -> float:
+    def read_setpoint(self, channel: str) -> float:
         """The output's setpoint in V."""
         return query_float(self.transport, VOLTS_QUERY.format(n=int(channel)))
 

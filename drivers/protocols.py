@@ -2,7 +2,8 @@
 
 A microscope is a positioner (tip offset in Å relative to the bonding origin) and a junction readout
 (tunnelling current in A). The simulated microscope and the VISA instruments both satisfy them, and
-nothing above `drivers/factory.py` knows which it has.
+nothing above `drivers/factory.py` knows which it has. Below them, the positioner writes through the
+safety envelope to a setpoint source (V for a voltage source, or a controller's own unit of length).
 """
 
 from __future__ import annotations
@@ -46,20 +47,27 @@ class JunctionReadout(Protocol):
 
 
 @runtime_checkable
-class VoltageSource(Protocol):
-    """A multi-channel DC voltage source whose outputs are added to the piezo voltages."""
+class SetpointSource(Protocol):
+    """A multi-channel source of setpoints in one unit: what the safety envelope writes the offsets to.
+
+    A voltage source whose outputs are added to the piezo voltages takes volts (`unit` "V"); a
+    controller that positions the tip itself would take metres ("m") or Å ("Å"). Every level written,
+    read and limited is in `unit`, and 0 on every channel is the origin.
+    """
 
     channels: tuple[str, ...]
+    unit: str
+    """The unit of every setpoint, as the envelope's messages write it ("V", "m", "Å")."""
 
-    def write_voltage(self, channel: str, volts: float, confirm: bool = True) -> None:
-        """Set one output. Only `drivers.safety.OffsetEnvelope` calls this.
+    def write_setpoint(self, channel: str, level: float, confirm: bool = True) -> None:
+        """Set one channel. Only `drivers.safety.OffsetEnvelope` calls this.
 
         `confirm=False` sends the write alone, with no query (no error queue, no readback): the
         envelope's last resort to ramp an instrument to zero that no longer answers, or garbles.
         """
 
-    def read_voltage(self, channel: str) -> float:
-        """The output's present setpoint in V."""
+    def read_setpoint(self, channel: str) -> float:
+        """The channel's present setpoint, in `unit`."""
 
     def close(self) -> None:
         """Release the instrument."""

@@ -6,8 +6,8 @@ setup) are the only fields. The station loader checks them before anything is op
 The envelope checks a number, but a generic source sends text: `{volts:.1f}` would send 0.1 V jumps
 for 0.01 V steps, `{volts:.6f}E3` a thousand times the level checked. So the text of every level is read
 back as an instrument would read it (`render_set_volts`) and must match the level checked within the
-channel's resolution (`ChannelLimits.resolution_volts`, 1/1000 of its max step): the station loader
-checks it over the channel's whole range, and `GenericSource.write_voltage` again before every write.
+channel's resolution (`ChannelLimits.resolution`, 1/1000 of its max step): the station loader
+checks it over the channel's whole range, and `GenericSource.write_setpoint` again before every write.
 """
 
 from __future__ import annotations
@@ -128,8 +128,8 @@ def levels_to_check(min_volts: float, max_volts: float, max_step_volts: float, c
 
 def set_volts_problem(template: str, channel: str, limits: ChannelLimits) -> str | None:
     """Why `template` cannot carry this channel's levels (the first level it would send wrongly), or None."""
-    resolution = limits.resolution_volts
-    for volts in levels_to_check(limits.min_volts, limits.max_volts, limits.max_step_volts):
+    resolution = limits.resolution
+    for volts in levels_to_check(limits.minimum, limits.maximum, limits.max_step):
         try:
             command, sent = render_set_volts(template, channel, volts)
         except ValueError as exc:
@@ -169,12 +169,14 @@ class DmmCommands:
 
 
 class GenericSource:
-    """A VoltageSource speaking the station's templates."""
+    """A SetpointSource in V speaking the station's templates."""
+
+    unit = "V"
 
     def __init__(self, transport: Transport, commands: SourceCommands, channel_limits_volts: Mapping[str, float],
                  resolution_volts: Mapping[str, float]):
         """`channel_limits_volts`: the largest |V| each channel may be sent; `resolution_volts`: how far the
-        level read back from a command's text may be from the level asked (ChannelLimits.resolution_volts)."""
+        level read back from a command's text may be from the level asked (ChannelLimits.resolution)."""
         self.transport = transport
         self.name = transport.name
         self.commands = commands
@@ -197,11 +199,11 @@ class GenericSource:
         if self.commands.error_query:
             check_errors(self.transport, after=after, query=self.commands.error_query)
 
-    def write_voltage(self, channel: str, volts: float, confirm: bool = True) -> None:
+    def write_setpoint(self, channel: str, volts: float, confirm: bool = True) -> None:
         """Set one output (only `OffsetEnvelope` calls this), once the text sent is known to say `volts`.
 
         LimitError, nothing sent, when the level is outside the channel's limits or the command's text
-        reads as another level. `confirm=False`: no error query after it (VoltageSource.write_voltage).
+        reads as another level. `confirm=False`: no error query after it (SetpointSource.write_setpoint).
         """
         if channel not in self._limit_volts:
             raise LimitError(f"{self.name}: channel {channel} is not an offset channel")
@@ -221,7 +223,8 @@ class GenericSource:
         if confirm:
             self._check(command)
 
-    def read_voltage(self, channel: str) -> float:
+    def read_setpoint(self, channel: str) -> float:
+        """The output's setpoint in V, by the get_volts template."""
         return query_float(self.transport, self.commands.get_volts.format(channel=channel))
 
     def close(self) -> None:

@@ -451,7 +451,7 @@ class _Reader:
                 ok = False
         if not ok:
             return None
-        return ChannelLimits(lo, hi, max_step_volts=step, max_slew_volts_per_s=slew, settle_s=settle)
+        return ChannelLimits(lo, hi, max_step=step, max_slew_per_s=slew, settle_s=settle)
 
     def readout(self, data: Any, instruments: dict) -> ReadoutConfig | None:
         field = "current_readout"

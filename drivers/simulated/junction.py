@@ -62,7 +62,9 @@ class SimulatedJunction:
 
 
 class SimulatedSource:
-    """An in-memory three-channel voltage source whose outputs move the simulated tip."""
+    """An in-memory three-channel voltage source (a SetpointSource in V) whose outputs move the simulated tip."""
+
+    unit = "V"
 
     def __init__(self, junction: SimulatedJunction, angstrom_per_volt: dict[str, float], channels=("x", "y", "z")):
         self.channels = tuple(channels)
@@ -71,13 +73,13 @@ class SimulatedSource:
         self._volts = {ch: 0.0 for ch in self.channels}
         self.writes: list[tuple[str, float]] = []
 
-    def write_voltage(self, channel: str, volts: float, confirm: bool = True) -> None:
+    def write_setpoint(self, channel: str, volts: float, confirm: bool = True) -> None:
         """Set one output; `confirm` has no meaning here, an in-memory write always arrives."""
         self._volts[channel] = volts
         self.writes.append((channel, volts))
         self.junction.tip_moved(tuple(self._volts[ch] * self.angstrom_per_volt[ch] for ch in self.channels))
 
-    def read_voltage(self, channel: str) -> float:
+    def read_setpoint(self, channel: str) -> float:
         return self._volts[channel]
 
     def close(self) -> None:

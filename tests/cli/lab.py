@@ -121,9 +121,9 @@ def assert_within_envelope(writes: dict[str, list[float]], station_path: Path, s
     for axis in axes.values():
         limits, last = axis.limits, 0.0
         for volts in writes[axis.channel_id]:
-            assert limits.min_volts - 1e-9 <= volts <= limits.max_volts + 1e-9, (axis.channel_id, volts)
+            assert limits.minimum - 1e-9 <= volts <= limits.maximum + 1e-9, (axis.channel_id, volts)
             if steps:
-                assert abs(volts - last) <= limits.max_step_volts + 1e-6, (axis.channel_id, last, volts)  # 7 digits
+                assert abs(volts - last) <= limits.max_step + 1e-6, (axis.channel_id, last, volts)  # 7 digits
             last = volts
         if axis.channel_id not in left_behind:
             assert last == 0.0, (axis.channel_id, writes[axis.channel_id][-5:])

@@ -92,7 +92,7 @@ def assert_offsets_safe(lab, line):
     if "left behind:" in line:
         named = {channel: float(volts) for channel, volts in LEFT_BEHIND.findall(line.split("left behind:", 1)[1])}
         assert named, line
-    steps = {a.channel_id: a.limits.max_step_volts for a in lab.base_station.axes.values()}
+    steps = {a.channel_id: a.limits.max_step for a in lab.base_station.axes.values()}
     for channel, volts in outputs(lab).items():
         if channel in named:  # the lost instrument took the last write, or not: within one step of what is said
             assert abs(volts - named[channel]) <= steps[channel] + 1e-6, (channel, volts, line)

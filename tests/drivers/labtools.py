@@ -17,7 +17,7 @@ def fast_station(slew_volts_per_s: float = 1000.0, timeout_ms: int = TIMEOUT_MS)
     """The shipped virtual-lab station with short timeouts and a fast slew, so that tests take little time."""
     station = load_station(VIRTUAL_LAB_STATION)
     axes = {
-        name: dataclasses.replace(axis, limits=dataclasses.replace(axis.limits, max_slew_volts_per_s=slew_volts_per_s))
+        name: dataclasses.replace(axis, limits=dataclasses.replace(axis.limits, max_slew_per_s=slew_volts_per_s))
         for name, axis in station.axes.items()
     }
     instruments = {name: dataclasses.replace(inst, timeout_ms=timeout_ms) for name, inst in station.instruments.items()}

@@ -55,7 +55,7 @@ def test_moves_through_the_simulated_microscope_go_through_the_envelope():
     limits = microscope.positioner.envelope.limits
     last = {ch: 0.0 for ch in source.channels}
     for channel, volts in source.writes:
-        assert abs(volts - last[channel]) <= limits[channel].max_step_volts + 1e-12
+        assert abs(volts - last[channel]) <= limits[channel].max_step + 1e-12
         last[channel] = volts
     assert microscope.positioner.read_back() == microscope.positioner.position()
     microscope.close()

@@ -76,37 +76,37 @@ def test_channel_beyond_the_models_count_is_refused():
         B2900Source(ScriptedTransport([]), {"2": 1.0}, "Keysight Technologies,B2961A,MY1,1.0")
 
 
-def test_write_voltage_sets_the_level_and_confirms_it_through_the_error_queue():
+def test_write_setpoint_sets_the_level_and_confirms_it_through_the_error_queue():
     transport = ScriptedTransport([(":SOUR2:VOLT -1.250000E-02", None), (":SYST:ERR?", NO_ERROR)])
-    B2900Source(transport, {"2": 2.0}, IDN).write_voltage("2", -0.0125)
+    B2900Source(transport, {"2": 2.0}, IDN).write_setpoint("2", -0.0125)
     transport.assert_done()
 
 
 def test_a_write_unconfirmed_is_the_write_alone_with_no_error_query():
     transport = ScriptedTransport([(":SOUR2:VOLT -1.250000E-02", None)])
-    B2900Source(transport, {"2": 2.0}, IDN).write_voltage("2", -0.0125, confirm=False)
+    B2900Source(transport, {"2": 2.0}, IDN).write_setpoint("2", -0.0125, confirm=False)
     transport.assert_done()
 
 
-def test_write_voltage_refused_by_the_instrument_names_the_command():
+def test_write_setpoint_refused_by_the_instrument_names_the_command():
     transport = ScriptedTransport([
         (":SOUR1:VOLT 1.000000E-02", None), (":SYST:ERR?", '-222,"Data out of range"'), (":SYST:ERR?", NO_ERROR),
     ], name="piezo_z")
     with pytest.raises(InstrumentError, match=r"piezo_z reported .* after ':SOUR1:VOLT 1.000000E-02'"):
-        B2900Source(transport, {"1": 2.0}, IDN).write_voltage("1", 0.01)
+        B2900Source(transport, {"1": 2.0}, IDN).write_setpoint("1", 0.01)
 
 
 @pytest.mark.parametrize("volts", [2.5, float("nan"), float("inf")])
-def test_write_voltage_outside_the_range_is_refused_before_sending(volts):
+def test_write_setpoint_outside_the_range_is_refused_before_sending(volts):
     transport = ScriptedTransport([])
     with pytest.raises(LimitError, match="refused"):
-        B2900Source(transport, {"1": 2.0}, IDN).write_voltage("1", volts)
+        B2900Source(transport, {"1": 2.0}, IDN).write_setpoint("1", volts)
     assert transport.sent == []
 
 
-def test_read_voltage_parses_the_setpoint():
+def test_read_setpoint_parses_the_setpoint():
     transport = ScriptedTransport([(":SOUR1:VOLT?", "+1.500000E-01")])
-    assert B2900Source(transport, {"1": 2.0}, IDN).read_voltage("1") == 0.15
+    assert B2900Source(transport, {"1": 2.0}, IDN).read_setpoint("1") == 0.15
 
 
 def test_close_releases_the_transport_and_writes_nothing():
@@ -120,9 +120,9 @@ def test_preset_exchange_against_the_pyvisa_sim_definition(tmp_path):
     transport = VisaTransport(manager, "piezo_xy", "TCPIP::192.168.10.21::5025::SOCKET", AuditLog(None), 300)
     source = B2900Source(transport, {"1": 2.0, "2": 2.0}, transport.query("*IDN?"))
     source.configure()
-    source.write_voltage("1", 0.01)
-    source.write_voltage("2", -1.5)
-    assert source.read_voltage("1") == pytest.approx(0.01)
-    assert source.read_voltage("2") == pytest.approx(-1.5)
+    source.write_setpoint("1", 0.01)
+    source.write_setpoint("2", -1.5)
+    assert source.read_setpoint("1") == pytest.approx(0.01)
+    assert source.read_setpoint("2") == pytest.approx(-1.5)
     assert transport.query(":OUTP1?") == "ON"
     source.close()

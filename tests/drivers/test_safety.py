@@ -10,8 +10,8 @@ from drivers.transport import ScriptedTransport
 from labtools import voltage_writes
 
 LIMITS = {
-    "a": ChannelLimits(-1.0, 1.0, max_step_volts=0.1, max_slew_volts_per_s=2.0, settle_s=0.3),
-    "b": ChannelLimits(-0.5, 4.0, max_step_volts=0.05, max_slew_volts_per_s=1.0),
+    "a": ChannelLimits(-1.0, 1.0, max_step=0.1, max_slew_per_s=2.0, settle_s=0.3),
+    "b": ChannelLimits(-0.5, 4.0, max_step=0.05, max_slew_per_s=1.0),
 }
 
 
@@ -35,11 +35,13 @@ class FakeClock:
 
 
 class RecordingSource:
-    """A VoltageSource that records its writes; `fail_after` writes succeed, then it fails (`fail_reads` too).
+    """A SetpointSource in V that records its writes; `fail_after` writes succeed, then it fails (`fail_reads` too).
 
     `silent`: from `fail_after` on only confirmed writes fail (a silent instrument that still obeys).
     With a `clock`, each write is also recorded with the clock's time when it started and when it ended.
     """
+
+    unit = "V"
 
     def __init__(self, channels=("a", "b"), volts=None, fail_after=None, fail_reads=False, apply_failed=False,
                  silent=False, clock=None, latency_s=0.0):
@@ -55,7 +57,7 @@ class RecordingSource:
         self.latency_s = latency_s
         self.timed = []  # (channel, volts the output took, start, end)
 
-    def write_voltage(self, channel, volts, confirm=True):
+    def write_setpoint(self, channel, volts, confirm=True):
         start = self.clock() if self.clock else 0.0
         if self.clock:
             self.clock.advance(self.latency_s)
@@ -71,7 +73,7 @@ class RecordingSource:
         self.volts[channel] = volts
         self.timed.append((channel, volts, start, end))
 
-    def read_voltage(self, channel):
+    def read_setpoint(self, channel):
         if self.fail_reads:
             raise InstrumentError("source: no reply")
         return self.volts[channel]
@@ -93,7 +95,7 @@ def assert_within_slew(timed, limits, start_volts=None, connected_at=0.0):
     last = {ch: (v, connected_at) for ch, v in (start_volts or {ch: 0.0 for ch in limits}).items()}
     for channel, volts, start, end in timed:
         before, at = last[channel]
-        assert abs(volts - before) <= limits[channel].max_slew_volts_per_s * (start - at) + 1e-12, \
+        assert abs(volts - before) <= limits[channel].max_slew_per_s * (start - at) + 1e-12, \
             (channel, before, volts, start - at)
         last[channel] = (volts, end)
 
@@ -123,11 +125,11 @@ def test_long_move_is_ramped_in_steps_no_larger_than_max_step():
     env.set({"a": 0.95, "b": -0.3})
     last = {"a": 0.0, "b": 0.0}
     for channel, volts in source.writes:
-        assert abs(volts - last[channel]) <= LIMITS[channel].max_step_volts + 1e-12
+        assert abs(volts - last[channel]) <= LIMITS[channel].max_step + 1e-12
         assert LIMITS[channel].allows(volts)
         last[channel] = volts
     assert last == {"a": 0.95, "b": -0.3}
-    assert env.volts == {"a": 0.95, "b": -0.3}
+    assert env.setpoints == {"a": 0.95, "b": -0.3}
 
 
 def test_ramp_waits_so_that_no_channel_exceeds_its_slew_rate_then_settles():
@@ -169,7 +171,7 @@ def test_ramp_plan_writes_and_waits_nothing():
     plan = env.ramp_plan({"a": 0.25, "b": -0.1})
     assert plan == env.ramp_plan({"a": 0.25, "b": -0.1})
     assert [step["a"] for step in plan] == pytest.approx([0.25 / 3, 0.5 / 3, 0.25])  # 3 steps: a needs 3
-    assert source.writes == [] and clock.sleeps == [] and env.volts == {"a": 0.0, "b": 0.0}
+    assert source.writes == [] and clock.sleeps == [] and env.setpoints == {"a": 0.0, "b": 0.0}
 
 
 _level = {"a": st.floats(-1.0, 1.0), "b": st.floats(-0.5, 4.0)}
@@ -201,7 +203,7 @@ def test_no_sequence_of_moves_exceeds_any_channel_slew_rate(moves, latency_s, fa
     assert_within_slew(source.timed, LIMITS)
     last = {"a": 0.0, "b": 0.0}
     for channel, volts, _, _ in source.timed:
-        assert abs(volts - last[channel]) <= LIMITS[channel].max_step_volts + 1e-9
+        assert abs(volts - last[channel]) <= LIMITS[channel].max_step + 1e-9
         last[channel] = volts
 
 
@@ -211,7 +213,7 @@ def test_return_to_zero_ramps_back_within_the_steps():
     source.writes.clear()
     env.return_to_zero()
     assert [v for _, v in source.writes] == pytest.approx([0.15, 0.1, 0.05, 0.0])
-    assert env.volts == {"a": 0.0, "b": 0.0}
+    assert env.setpoints == {"a": 0.0, "b": 0.0}
 
 
 def test_context_manager_returns_to_zero_on_an_exception():
@@ -249,7 +251,7 @@ def test_failed_write_taken_by_the_instrument_is_read_back_before_returning_to_z
     source.fail_after, source.apply_failed = len(source.writes), True
     with pytest.raises(InstrumentError):
         env.set({"a": 0.3})
-    assert source.volts["a"] == pytest.approx(0.3) and env.volts["a"] == pytest.approx(0.2)
+    assert source.volts["a"] == pytest.approx(0.3) and env.setpoints["a"] == pytest.approx(0.2)
     source.fail_after = None
     before = len(source.writes)
     env.return_to_zero()
@@ -287,10 +289,10 @@ def test_one_lost_instrument_does_not_keep_the_other_channels_up():
     class HalfLost(RecordingSource):
         lost = False
 
-        def write_voltage(self, channel, volts):
+        def write_setpoint(self, channel, volts):
             if channel == "b" and self.lost:
                 raise InstrumentError("b's instrument: lost")
-            super().write_voltage(channel, volts)
+            super().write_setpoint(channel, volts)
 
     env, source = envelope(HalfLost())
     env.set({"a": 0.3, "b": 0.1})
@@ -421,3 +423,137 @@ def test_a_silent_or_garbling_source_of_the_virtual_lab_ends_at_zero(lab, tmp_pa
         assert lab.output_volts(axis.instrument, axis.channel) == 0.0, axis.channel_id
     z_writes = [v for _, v in voltage_writes(tmp_path / "audit.log")["piezo_z:1"]]
     assert z_writes[-1] == 0.0 and max(abs(b - a) for a, b in zip(z_writes, z_writes[1:])) <= 0.01 + 1e-6
+
+
+# --- the same envelope in another unit: a source that takes metres (a controller positioning the tip itself)
+
+METRE_LIMITS = {  # LIMITS scaled by 1e-9: the same moves, 1 V -> 1 nm
+    "a": ChannelLimits(-1.0e-9, 1.0e-9, max_step=1.0e-10, max_slew_per_s=2.0e-9, settle_s=0.3, unit="m"),
+    "b": ChannelLimits(-0.5e-9, 4.0e-9, max_step=0.5e-10, max_slew_per_s=1.0e-9, unit="m"),
+}
+
+
+class MetreSource(RecordingSource):
+    """A SetpointSource in metres that records its writes (as RecordingSource does)."""
+
+    unit = "m"
+
+
+def metre_envelope(source=None, clock=None):
+    source = source or MetreSource(clock=clock)
+    return OffsetEnvelope(source, METRE_LIMITS, sleep=clock.sleep if clock else (lambda s: None),
+                          clock=clock or (lambda: 0.0)), source
+
+
+def test_an_envelope_in_metres_refuses_a_target_outside_its_limits_in_metres_before_writing():
+    env, source = metre_envelope()
+    with pytest.raises(LimitError, match=r"channel b to \+4\.5e-09 m is outside its limits \[-5e-10, 4e-09\] m; "
+                                         r"nothing was written"):
+        env.set({"a": 0.5e-9, "b": 4.5e-9})
+    assert source.writes == []
+
+
+def test_an_envelope_in_metres_refuses_at_connect_a_channel_found_outside_its_limits():
+    with pytest.raises(LimitError, match=r"channel b is at \+4\.2e-09 m, outside its limits \[-5e-10, 4e-09\] m"):
+        metre_envelope(MetreSource(volts={"a": 0.0, "b": 4.2e-9}))
+
+
+def test_an_envelope_in_metres_ramps_in_steps_no_larger_than_its_max_step_and_paces_by_its_slew():
+    clock = FakeClock()
+    env, source = metre_envelope(clock=clock)
+    env.set({"a": 0.4e-9})  # 4 steps of 0.1 nm at 2 nm/s: 0.05 s between writes, as in volts
+    assert [v for _, v in source.writes] == pytest.approx([0.1e-9, 0.2e-9, 0.3e-9, 0.4e-9], abs=1e-21)
+    assert clock.sleeps[:-1] == pytest.approx([0.05] * 4) and clock.sleeps[-1] == 0.3
+    env.set({"a": 0.95e-9, "b": -0.3e-9})
+    last = {"a": 0.0, "b": 0.0}
+    for channel, level in source.writes:
+        assert abs(level - last[channel]) <= METRE_LIMITS[channel].max_step * (1 + 1e-9)
+        assert METRE_LIMITS[channel].allows(level)
+        last[channel] = level
+    assert env.setpoints == {"a": 0.95e-9, "b": -0.3e-9}
+    assert_within_slew(source.timed, METRE_LIMITS)
+
+
+def test_the_last_check_before_a_write_holds_at_the_scale_of_metres():
+    # An absolute tolerance in volts (1e-9) would let a write of 20 steps of 0.5 Å through: it is a step's fraction.
+    env, source = metre_envelope()
+    with pytest.raises(LimitError, match="internal: refused"):
+        env._write("b", 2 * METRE_LIMITS["b"].max_step)
+    assert not METRE_LIMITS["b"].allows(METRE_LIMITS["b"].maximum + 1e-12)  # 0.01 Å past the limit is outside
+    assert source.writes == []
+
+
+@settings(max_examples=60, deadline=None, database=None, suppress_health_check=[HealthCheck.too_slow])
+@given(moves=st.lists(st.tuples(st.fixed_dictionaries({}, optional={"a": st.floats(-1.0e-9, 1.0e-9),
+                                                                    "b": st.floats(-0.5e-9, 4.0e-9)}),
+                                st.sampled_from([0.0, 1e-4, 0.02, 0.2])), max_size=6),
+       fail_at=st.none() | st.integers(0, 60), silent=st.booleans())
+def test_no_sequence_of_moves_in_metres_exceeds_a_step_or_a_slew_and_all_ends_at_zero(moves, fail_at, silent):
+    clock = FakeClock()
+    source = MetreSource(clock=clock, latency_s=1e-4, fail_after=fail_at, silent=silent)
+    env = OffsetEnvelope(source, METRE_LIMITS, sleep=clock.sleep, clock=clock)
+    try:
+        for targets, pause_s in moves:
+            clock.advance(pause_s)
+            env.set(targets)
+    except InstrumentError:
+        pass
+    try:
+        env.return_to_zero()
+    except LeftBehindError as exc:
+        assert all(ch in source.channels for ch in exc.left) and exc.unit == "m"
+    else:  # at zero, but for a residue below a billionth of a step, which no ramp writes (as in volts)
+        assert all(abs(level) <= METRE_LIMITS[ch].max_step * 1e-9 for ch, level in source.volts.items())
+    assert_within_slew(source.timed, METRE_LIMITS)
+    last = {"a": 0.0, "b": 0.0}
+    for channel, level, _, _ in source.timed:
+        assert abs(level - last[channel]) <= METRE_LIMITS[channel].max_step * (1 + 1e-7)
+        assert METRE_LIMITS[channel].allows(level)
+        last[channel] = level
+
+
+def test_an_envelope_in_metres_returns_to_zero_in_its_steps_and_names_what_is_left_in_metres():
+    env, source = metre_envelope()
+    env.set({"b": 0.2e-9})
+    source.writes.clear()
+    env.return_to_zero()
+    assert [v for _, v in source.writes] == pytest.approx([0.15e-9, 0.1e-9, 0.05e-9, 0.0], abs=1e-21)
+    env.set({"a": 0.3e-9})
+    source.fail_after, source.silent = len(source.writes), True  # silent, but it obeys writes alone
+    with pytest.raises(LeftBehindError) as info:
+        env.return_to_zero()
+    assert source.volts == {"a": 0.0, "b": 0.0}
+    message = str(info.value)
+    assert "a at +0 m (sent by writes alone, not confirmed; last confirmed +3e-10 m)" in message
+    assert message.endswith("Check that these outputs read 0 m, or set them to 0 m by hand, before touching the tip.")
+    with pytest.raises(LimitError, match="was sent to 0 m by writes alone"):
+        env.set({"a": 0.1e-9})
+
+
+def test_limits_in_volts_are_refused_for_a_source_in_metres():
+    with pytest.raises(ValueError, match=r"the limits of channel\(s\) a, b are in V, but the source takes m"):
+        OffsetEnvelope(MetreSource(), LIMITS)
+    with pytest.raises(ValueError, match="must include 0 m, the origin"):
+        ChannelLimits(1e-10, 1e-9, max_step=1e-11, max_slew_per_s=1e-9, unit="m")
+
+
+@pytest.mark.parametrize("unit, angstrom_per_unit", [("m", 1e10), ("Å", 1.0)])
+def test_the_positioner_maps_angstrom_to_a_controller_unit_by_its_angstrom_per_unit(unit, angstrom_per_unit):
+    class Source(RecordingSource):
+        pass
+
+    Source.unit = unit
+    scale = 1.0 / angstrom_per_unit  # one Å in the source's unit
+    source = Source(channels=("x", "y", "z"), volts={"x": 0, "y": 0, "z": 0})
+    limits = ChannelLimits(-10 * scale, 10 * scale, max_step=0.5 * scale, max_slew_per_s=100 * scale, unit=unit)
+    env = OffsetEnvelope(source, {ch: limits for ch in "xyz"}, sleep=lambda s: None)
+    positioner = PiezoPositioner(env, {a: Axis(a, angstrom_per_unit) for a in "xyz"})
+    positioner.move_to((1.0, -1.0, 2.0))
+    assert source.volts == pytest.approx({"x": scale, "y": -scale, "z": 2 * scale})
+    assert positioner.position() == pytest.approx((1.0, -1.0, 2.0))
+    assert positioner.read_back() == pytest.approx((1.0, -1.0, 2.0))
+    assert positioner.max_step_angstrom() == pytest.approx(0.5)
+    with pytest.raises(LimitError, match=rf"to \+{11 * scale:.6g} {unit} is outside its limits"):
+        positioner.move_to((0.0, 0.0, 11.0))
+    positioner.return_to_origin()
+    assert source.volts == {"x": 0.0, "y": 0.0, "z": 0.0}

@@ -21,7 +21,7 @@ SOURCE = SourceCommands(
     output_on="OUT{channel} 1", error_query="ERR?",
 )
 DMM = DmmCommands(read_volts="MEAS:VOLT?", setup=("FUNC DCV", "RANGE {range}", "NPLC {nplc}"))
-RESOLUTION = 1e-5  # ChannelLimits.resolution_volts of a 0.01 V max step
+RESOLUTION = 1e-5  # ChannelLimits.resolution of a 0.01 V max step
 
 
 def source(transport, commands=SOURCE, limits=None):
@@ -43,20 +43,20 @@ def test_source_write_fills_the_template_and_reads_the_error_queue():
     transport = ScriptedTransport([("VSET2 -0.250000", None), ("ERR?", "-100,Command error"), ("ERR?", "0,No error")],
                                   name="aux")
     with pytest.raises(InstrumentError, match="aux reported -100,Command error after 'VSET2 -0.250000'"):
-        source(transport, limits={"2": 5.0}).write_voltage("2", -0.25)
+        source(transport, limits={"2": 5.0}).write_setpoint("2", -0.25)
 
 
 def test_source_without_error_query_sends_only_the_write():
     commands = SourceCommands(set_volts="V{channel}={volts:.3f}", get_volts="V{channel}?")
     transport = ScriptedTransport([("Va=1.500", None)])
-    source(transport, commands, {"a": 2.0}).write_voltage("a", 1.5)
+    source(transport, commands, {"a": 2.0}).write_setpoint("a", 1.5)
     transport.assert_done()
 
 
 def test_source_refuses_a_value_beyond_its_limits_before_sending():
     transport = ScriptedTransport([])
     with pytest.raises(LimitError):
-        source(transport, limits={"1": 1.0}).write_voltage("1", 1.5)
+        source(transport, limits={"1": 1.0}).write_setpoint("1", 1.5)
     assert transport.sent == []
 
 
@@ -83,9 +83,9 @@ def test_templates_against_the_pyvisa_sim_definitions():
                               output_on="OUT{channel} 1", error_query="ERR?")
     generic = source(source_link, commands)
     generic.configure()
-    generic.write_voltage("2", 0.75)
-    assert generic.read_voltage("2") == pytest.approx(0.75)
-    assert generic.read_voltage("1") == 0.0
+    generic.write_setpoint("2", 0.75)
+    assert generic.read_setpoint("2") == pytest.approx(0.75)
+    assert generic.read_setpoint("1") == 0.0
     dmm = GenericDmm(dmm_link, DMM, nplc=1.0, range_volts=10.0)
     dmm.configure()
     assert dmm.read_volts() == 0.5
@@ -98,7 +98,7 @@ def test_templates_against_the_pyvisa_sim_definitions():
 
 def test_a_write_unconfirmed_sends_the_write_alone():
     transport = ScriptedTransport([("VSET2 -0.250000", None)])
-    source(transport, limits={"2": 5.0}).write_voltage("2", -0.25, confirm=False)
+    source(transport, limits={"2": 5.0}).write_setpoint("2", -0.25, confirm=False)
     transport.assert_done()
 
 
@@ -139,7 +139,7 @@ def test_a_write_whose_text_would_say_another_level_is_refused_and_nothing_is_se
     transport = ScriptedTransport([])
     commands = SourceCommands(set_volts=template, get_volts="V?", error_query="ERR?")
     with pytest.raises(LimitError, match=r"refused to send .* for \+0\.0155 V on channel 1: it reads as .*nothing was sent"):
-        source(transport, commands, {"1": 2.0}).write_voltage("1", 0.0155)
+        source(transport, commands, {"1": 2.0}).write_setpoint("1", 0.0155)
     assert transport.sent == []
 
 
@@ -147,11 +147,11 @@ def test_a_write_whose_text_holds_no_number_is_refused_and_nothing_is_sent():
     transport = ScriptedTransport([])
     commands = SourceCommands(set_volts="V -{volts:f}", get_volts="V?")
     with pytest.raises(LimitError, match="not a number; nothing was sent"):
-        source(transport, commands, {"1": 2.0}).write_voltage("1", -0.5)
+        source(transport, commands, {"1": 2.0}).write_setpoint("1", -0.5)
     assert transport.sent == []
 
 
-LIMITS = ChannelLimits(-0.5, 4.0, max_step_volts=0.01, max_slew_volts_per_s=1.0)
+LIMITS = ChannelLimits(-0.5, 4.0, max_step=0.01, max_slew_per_s=1.0)
 _spec = st.tuples(
     st.sampled_from(["", "+", " "]), st.sampled_from(["", "8", ">12", "010"]),
     st.sampled_from(["", ".0", ".1", ".2", ".3", ".4", ".5", ".6", ".9"]), st.sampled_from(["", "f", "e", "g", "E"]),
@@ -163,10 +163,10 @@ _template = st.tuples(
 
 
 @settings(max_examples=150, deadline=None, database=None)
-@given(template=_template, levels=st.lists(st.floats(LIMITS.min_volts, LIMITS.max_volts), min_size=1, max_size=20))
+@given(template=_template, levels=st.lists(st.floats(LIMITS.minimum, LIMITS.maximum), min_size=1, max_size=20))
 def test_a_template_accepted_over_the_range_sends_every_level_of_the_range_within_the_resolution(template, levels):
     if set_volts_problem(template, "1", LIMITS) is not None:
         return
     for volts in levels:
         _, sent = render_set_volts(template, "1", volts)
-        assert abs(sent - volts) <= LIMITS.resolution_volts, (template, volts, sent)
+        assert abs(sent - volts) <= LIMITS.resolution, (template, volts, sent)

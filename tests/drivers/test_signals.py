@@ -93,15 +93,16 @@ def test_a_default_signal_during_a_deferred_block_ends_the_process_only_after_it
 
 class _Source:
     channels = ("x",)
+    unit = "V"
 
     def __init__(self):
         self.level = 0.5
         self.writes = []
 
-    def read_voltage(self, channel):
+    def read_setpoint(self, channel):
         return self.level
 
-    def write_voltage(self, channel, volts):
+    def write_setpoint(self, channel, volts):
         self.level = volts
         self.writes.append(volts)
         if len(self.writes) == 2:  # a stop signal in the middle of the ramp

@@ -34,7 +34,7 @@ def test_shipped_example_loads_with_every_axis_on_its_channel():
     station = load_station(EXAMPLE_STATION)
     assert station.visa_backend == "@py"
     assert [station.axes[a].channel_id for a in "xyz"] == ["piezo_xy:1", "piezo_xy:2", "piezo_z:1"]
-    assert station.axes["z"].limits.max_volts == 4.0
+    assert station.axes["z"].limits.maximum == 4.0
     assert station.axes["z"].angstrom_per_volt == 5.0
     assert station.source_instruments() == ["piezo_xy", "piezo_z"]
     assert station.readout.amplifier == SR570Config("/dev/ttyUSB0", "1 nA/V", False)

@@ -32,8 +32,8 @@ def assert_audit_within_envelope(station, audit_path):
     for axis in station.axes.values():
         last = 0.0
         for _, volts in writes.get(axis.channel_id, []):
-            assert axis.limits.min_volts - 1e-9 <= volts <= axis.limits.max_volts + 1e-9
-            assert abs(volts - last) <= axis.limits.max_step_volts + 1e-6  # 1 µV: the 7 digits written
+            assert axis.limits.minimum - 1e-9 <= volts <= axis.limits.maximum + 1e-9
+            assert abs(volts - last) <= axis.limits.max_step + 1e-6  # 1 µV: the 7 digits written
             last = volts
     return writes
 
@@ -256,7 +256,7 @@ def test_injected_fault_ends_in_the_safe_state_with_a_clear_error(lab, tmp_path,
             actual = lab.output_volts(axis.instrument, axis.channel)
             if axis.instrument == instrument:  # the lost one: named, at (within a step of) the voltage it says
                 assert f"{axis.channel_id} at" in str(info.value)
-                assert abs(actual - info.value.left[axis.channel_id]) <= axis.limits.max_step_volts + 1e-6
+                assert abs(actual - info.value.left[axis.channel_id]) <= axis.limits.max_step + 1e-6
             else:  # the others still answer: ramped to zero
                 assert axis.channel_id not in info.value.left and actual == 0.0
     assert_audit_within_envelope(lab.station, tmp_path / "audit.log")
