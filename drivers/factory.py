@@ -1,4 +1,8 @@
-"""The only place that turns a station description into driver objects, simulated or real."""
+"""The only place that turns a station description into driver objects, simulated or real.
+
+Real instruments are opened by the drivers registered in drivers/registry.py; what is simulated, what
+is a dry run and what is a VISA connection is known here alone.
+"""
 
 from __future__ import annotations
 
@@ -10,15 +14,12 @@ from typing import Any, Callable
 
 import numpy as np
 
+from drivers import registry
 from drivers.audit import AuditLog
 from drivers.composite_source import CompositeSource
 from drivers.current_readout import CurrentReadout
-from drivers.keysight_b2900 import B2900Source
-from drivers.keysight_dmm import READ as KEYSIGHT_READ
-from drivers.keysight_dmm import KeysightDmm
 from drivers.protocols import JunctionReadout, Positioner, SetpointSource
 from drivers.safety import Axis, ChannelLimits, OffsetEnvelope, PiezoPositioner
-from drivers.scpi_generic import GenericDmm, GenericSource
 from drivers.simulated.corridor import Corridor, builtin_trajectory
 from drivers.simulated.junction import SimulatedJunction, SimulatedReadout, SimulatedSource
 from drivers.sr570 import SERIAL_SETTINGS, SR570
@@ -122,7 +123,10 @@ def open_instruments(
     dry_run: bool = False,
     sleep: Callable[[float], None] = time.sleep,
 ) -> Microscope:
-    """Connect the station's instruments: sources -> OffsetEnvelope -> PiezoPositioner, DMM / gain -> readout."""
+    """Connect the station's instruments: sources -> OffsetEnvelope -> PiezoPositioner, DMM / gain -> readout.
+
+    Each instrument is opened by its registered driver, on a VISA transport (or a dry run's).
+    """
     if audit_path is None and not dry_run:
         log.warning("no audit log: the commands sent to %s are not recorded", station.path)
     audit = AuditLog(audit_path)
@@ -154,21 +158,15 @@ def open_instruments(
         for name in station.source_instruments():
             inst = station.instruments[name]
             axes = [a for a in station.axes.values() if a.instrument == name]
-            limit_volts = {a.channel: max(abs(a.limits.minimum), abs(a.limits.maximum)) for a in axes}
             transport, identity = connect(inst)  # a dry run finds every output off
-            if inst.driver == "keysight_b2900":
-                source = B2900Source(transport, limit_volts, identity)
-            else:
-                source = GenericSource(transport, inst.commands, limit_volts,
-                                       {a.channel: a.limits.resolution for a in axes})
-            source.configure()
+            source = registry.source(inst.driver).open(transport, inst, axes, identity)
             for a in axes:
                 routes[a.channel_id] = (source, a.channel)
                 limits[a.channel_id] = a.limits
         composite = CompositeSource(routes)
         envelope = OffsetEnvelope(composite, limits, sleep=sleep)
         positioner = PiezoPositioner(
-            envelope, {a.axis: Axis(a.channel_id, a.angstrom_per_volt) for a in station.axes.values()}
+            envelope, {a.axis: Axis(a.channel_id, a.angstrom_per_unit) for a in station.axes.values()}
         )
 
         readout_config = station.readout
@@ -192,13 +190,10 @@ def open_instruments(
         settings["amplifier"]["gain_volts_per_amp"] = gain
 
         dmm_config = station.instruments[readout_config.dmm]
-        read_query = KEYSIGHT_READ if dmm_config.driver == "keysight_dmm" else dmm_config.commands.read_volts
+        dmm_driver = registry.dmm(dmm_config.driver)
+        read_query = dmm_driver.read_query(dmm_config)
         transport, identity = connect(dmm_config, {read_query: f"{1e-9 * gain:+.8E}"})  # dry run: 1 nA
-        if dmm_config.driver == "keysight_dmm":
-            dmm = KeysightDmm(transport, readout_config.nplc, readout_config.range_volts, identity)
-        else:
-            dmm = GenericDmm(transport, dmm_config.commands, readout_config.nplc, readout_config.range_volts)
-        dmm.configure()
+        dmm = dmm_driver.open(transport, dmm_config, readout_config, identity)
         readout = CurrentReadout(dmm, gain)
     except BaseException:
         for release in reversed(opened):

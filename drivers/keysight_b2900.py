@@ -11,10 +11,15 @@ from __future__ import annotations
 import logging
 import math
 import re
-from typing import Mapping
+from typing import TYPE_CHECKING, Mapping, Sequence
 
 from drivers.errors import InstrumentError, LimitError
+from drivers.registry import SourceDriver
 from drivers.transport import Transport, check_errors, query_float
+from drivers.units import VOLTS
+
+if TYPE_CHECKING:
+    from drivers.station import AxisConfig, InstrumentConfig
 
 log = logging.getLogger(__name__)
 
@@ -127,3 +132,17 @@ class B2900Source:
     def close(self) -> None:
         """Release the connection; the outputs stay on at their level (0 V after return to zero)."""
         self.transport.close()
+
+
+def open_source(transport: Transport, config: InstrumentConfig, axes: Sequence[AxisConfig], identity: str) -> B2900Source:
+    """The B2900 on `transport` for the axes it carries, configured: each channel on a range covering its limits."""
+    source = B2900Source(transport, {a.channel: a.limits.largest_level for a in axes}, identity)
+    source.configure()
+    return source
+
+
+DRIVERS = (
+    SourceDriver("keysight_b2900", VOLTS, open_source, label="B2900",
+                 channel_numbers=tuple(range(1, CHANNELS_MAX + 1)), largest_level=VOLTAGE_RANGES_VOLTS[-1]),
+)
+"""Registered in drivers/registry.py: `driver: keysight_b2900` in the station file."""

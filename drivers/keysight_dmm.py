@@ -8,9 +8,14 @@ from __future__ import annotations
 
 import logging
 import math
+from typing import TYPE_CHECKING
 
 from drivers.errors import InstrumentError
+from drivers.registry import DmmDriver
 from drivers.transport import Transport, check_errors, query_float
+
+if TYPE_CHECKING:
+    from drivers.station import InstrumentConfig, ReadoutConfig
 
 log = logging.getLogger(__name__)
 
@@ -78,3 +83,17 @@ class KeysightDmm:
 
     def close(self) -> None:
         self.transport.close()
+
+
+def open_dmm(transport: Transport, config: InstrumentConfig, readout: ReadoutConfig, identity: str) -> KeysightDmm:
+    """The Truevolt on `transport`, configured at the readout's range and NPLC (refused if its model lacks them)."""
+    dmm = KeysightDmm(transport, readout.nplc, readout.range_volts, identity)
+    dmm.configure()
+    return dmm
+
+
+DRIVERS = (
+    DmmDriver("keysight_dmm", open_dmm, read_query=lambda config: READ, nplc_choices=NPLC_CHOICES,
+              ranges_volts=RANGES_VOLTS),
+)
+"""Registered in drivers/registry.py: `driver: keysight_dmm` in the station file."""

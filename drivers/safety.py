@@ -79,6 +79,11 @@ class ChannelLimits:
         return abs(change) <= self.max_step + self.max_step * STEP_TOLERANCE
 
     @property
+    def largest_level(self) -> float:
+        """The largest |level| the limits allow: what an instrument's range must cover."""
+        return max(abs(self.minimum), abs(self.maximum))
+
+    @property
     def resolution(self) -> float:
         """How closely a level sent must match the level checked: `RESOLUTION_PER_STEP` of the max step."""
         return self.max_step * RESOLUTION_PER_STEP

@@ -17,12 +17,17 @@ import math
 import re
 import string
 from dataclasses import dataclass
-from typing import Iterator, Mapping
+from typing import TYPE_CHECKING, Iterator, Mapping, Sequence
 
 from drivers.errors import InstrumentError, LimitError
 from drivers.keysight_dmm import is_overload
+from drivers.registry import DmmDriver, SourceDriver, Templates
 from drivers.safety import RESOLUTION_PER_STEP, ChannelLimits
 from drivers.transport import Transport, check_errors, query_float
+from drivers.units import VOLTS
+
+if TYPE_CHECKING:
+    from drivers.station import AxisConfig, InstrumentConfig, ReadoutConfig
 
 SOURCE_FIELDS = {"set_volts": {"channel", "volts"}, "get_volts": {"channel"}, "output_on": {"channel"}, "setup": set()}
 DMM_FIELDS = {"read_volts": set(), "setup": {"nplc", "range"}}
@@ -260,3 +265,40 @@ class GenericDmm:
 
     def close(self) -> None:
         self.transport.close()
+
+
+def open_source(transport: Transport, config: InstrumentConfig, axes: Sequence[AxisConfig], identity: str) -> GenericSource:
+    """The generic source on `transport` for the axes it carries, configured by its templates."""
+    source = GenericSource(transport, config.commands, {a.channel: a.limits.largest_level for a in axes},
+                           {a.channel: a.limits.resolution for a in axes})
+    source.configure()
+    return source
+
+
+def open_dmm(transport: Transport, config: InstrumentConfig, readout: ReadoutConfig, identity: str) -> GenericDmm:
+    """The generic DMM on `transport`, configured by its setup templates at the readout's range and NPLC."""
+    dmm = GenericDmm(transport, config.commands, readout.nplc, readout.range_volts)
+    dmm.configure()
+    return dmm
+
+
+def _set_volts_check(config: InstrumentConfig, channel: str, limits: ChannelLimits) -> tuple[str, str] | None:
+    reason = set_volts_problem(config.commands.set_volts, channel, limits)
+    return None if reason is None else ("commands.set_volts", reason)
+
+
+_NO_FIELDS: frozenset[str] = frozenset()
+DRIVERS = (
+    SourceDriver(
+        "generic_scpi_source", VOLTS, open_source,
+        templates=Templates({**{k: frozenset(v) for k, v in SOURCE_FIELDS.items()}, "error_query": _NO_FIELDS},
+                            required=("set_volts", "get_volts"), build=SourceCommands),
+        check_axis=_set_volts_check,
+    ),
+    DmmDriver(
+        "generic_scpi_dmm", open_dmm, read_query=lambda config: config.commands.read_volts,
+        templates=Templates({**{k: frozenset(v) for k, v in DMM_FIELDS.items()}, "error_query": _NO_FIELDS},
+                            required=("read_volts",), build=DmmCommands),
+    ),
+)
+"""Registered in drivers/registry.py: `driver: generic_scpi_source` and `driver: generic_scpi_dmm`."""

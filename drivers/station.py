@@ -4,12 +4,21 @@
 (`FILE: FIELD: reason`, one line each) in one StationError, before any instrument is touched. The
 annotated example is `profiles/station.example.yaml`.
 
+The instruments are read by the drivers registered in drivers/registry.py: which `driver:` names exist,
+which instruments may carry an axis or read the current, and each driver's own checks (its channels,
+its largest range, its command templates). An axis's limits are in the unit of the instrument carrying
+it and their fields are named after that unit (drivers/units.py): `min_volts`, `max_volts`,
+`max_step_volts`, `max_slew_volts_per_s` and `angstrom_per_volt` for a voltage source, `min_metres`, ...,
+`max_slew_metres_per_s` (and no calibration: a metre is 1e10 Å) for one that takes metres. The three
+axes share one envelope, so their instruments must take one unit.
+
 Every value is checked against what it may hold, so that a damaged file is refused here and never
 reaches an instrument: numbers must be finite, and the fields that set how long things take are
 bounded so that every move, and above all a return to zero, ends in bounded time:
 - `settle_s` 0 to SETTLE_MAX_S, `timeout_ms` 1 to TIMEOUT_MAX_MS, a generic DMM's `nplc` at most NPLC_MAX;
-- `max_slew_volts_per_s` and `max_step_volts` such that a move across the channel's whole range (min to
-  max, longer than any return to zero) takes at most RAMP_MAX_S of pacing and RAMP_WRITES_MAX writes;
+- the max slew and max step (`max_slew_volts_per_s`, `max_step_volts` in volts) such that a move across
+  the channel's whole range (min to max, longer than any return to zero) takes at most RAMP_MAX_S of
+  pacing and RAMP_WRITES_MAX writes;
 - a generic source's `set_volts` template must send text that reads back as the level checked, within
   the channel's resolution (1/1000 of its max step), over the channel's whole range.
 """
@@ -27,19 +36,17 @@ from typing import Any, Mapping
 
 import yaml
 
-from drivers import keysight_b2900, keysight_dmm, sr570, yamlfile
+from drivers import registry, sr570, yamlfile
 from drivers.errors import StationError
+from drivers.registry import DmmDriver, SourceDriver, Templates
 from drivers.safety import ChannelLimits
-from drivers.scpi_generic import DMM_FIELDS, SOURCE_FIELDS, DmmCommands, SourceCommands, set_volts_problem
+from drivers.units import Unit
 
 __all__ = ["StationError", "StationConfig", "load_station", "parse_station"]
 
-SOURCE_DRIVERS = ("keysight_b2900", "generic_scpi_source")
-DMM_DRIVERS = ("keysight_dmm", "generic_scpi_dmm")
 DEFAULT_VISA_BACKEND = "@py"
 DEFAULT_TIMEOUT_MS = 2000
 AXES = ("x", "y", "z")
-LIMIT_FIELDS = ("min_volts", "max_volts", "max_step_volts", "max_slew_volts_per_s", "settle_s")
 FILE_MAX_BYTES = 1 << 20
 """A station file is a page of text; anything larger is not one."""
 SETTLE_MAX_S = 10.0
@@ -71,18 +78,22 @@ class InstrumentConfig:
     timeout_ms: int = DEFAULT_TIMEOUT_MS
     read_termination: str = "\n"
     write_termination: str = "\n"
-    commands: SourceCommands | DmmCommands | None = None
-    """The command templates of a generic driver; None for a preset."""
+    commands: Any = None
+    """The command templates of a generic driver (its `Templates.build`); None for a preset."""
 
 
 @dataclass(frozen=True)
 class AxisConfig:
-    """One piezo axis: the channel that carries its offset, its calibration and the channel's limits."""
+    """One piezo axis: the channel that carries its offset, its calibration and the channel's limits.
+
+    `angstrom_per_unit` is Å per unit of the channel's setpoints (`limits.unit`): the station's
+    `angstrom_per_volt` for a voltage source, fixed by the unit for one that takes a length.
+    """
 
     axis: str
     instrument: str
     channel: str
-    angstrom_per_volt: float
+    angstrom_per_unit: float
     limits: ChannelLimits
 
     @property
@@ -203,11 +214,13 @@ class _Reader:
             self.problem(field, f"must be a mapping, found {_kind(data)}")
             return None
         if allowed is not None:
-            for key in data:
-                if key not in allowed:
-                    self.problem(_join(field, str(key)),
-                                 f"unknown field (expected one of {', '.join(allowed)})")
+            self.known(data, field, allowed)
         return data
+
+    def known(self, data: dict, field: str, allowed: tuple[str, ...]) -> None:
+        for key in data:
+            if key not in allowed:
+                self.problem(_join(field, str(key)), f"unknown field (expected one of {', '.join(allowed)})")
 
     def text(self, data: dict, key: str, field: str, required: bool = True, default: str | None = None) -> str | None:
         if key not in data or data[key] is None:
@@ -274,8 +287,8 @@ class _Reader:
             if entry is None:
                 continue
             driver = self.text(entry, "driver", field)
-            if driver is not None and driver not in SOURCE_DRIVERS + DMM_DRIVERS:
-                self.problem(f"{field}.driver", f"unknown driver {driver!r} (expected one of {', '.join(SOURCE_DRIVERS + DMM_DRIVERS)})")
+            if driver is not None and registry.find(driver) is None:
+                self.problem(f"{field}.driver", f"unknown driver {driver!r} (expected one of {', '.join(registry.names())})")
                 driver = None
             address = self.text(entry, "address", field)
             if address is not None:
@@ -294,8 +307,9 @@ class _Reader:
                     self.problem(f"{field}.{key}", f"must be a string such as \"\\n\", found {_kind(value)}")
                 terminations[key] = value
             commands = None
-            if driver in ("generic_scpi_source", "generic_scpi_dmm"):
-                commands = self.commands(entry.get("commands"), f"{field}.commands", driver)
+            templates = None if driver is None else registry.find(driver).templates
+            if templates is not None:
+                commands = self.commands(entry.get("commands"), f"{field}.commands", driver, templates)
             elif driver is not None and "commands" in entry:
                 self.problem(f"{field}.commands", f"only generic drivers take command templates; {driver} has its own")
             if None not in (driver, address, expected_idn, timeout):
@@ -307,42 +321,41 @@ class _Reader:
                 result[name] = None  # known, but unusable: references to it are not reported again
         return result
 
-    def commands(self, data: Any, field: str, driver: str) -> SourceCommands | DmmCommands | None:
+    def commands(self, data: Any, field: str, driver: str, spec: Templates) -> Any:
         if data is None:
             self.problem(field, f"missing: a {driver} needs its command templates")
             return None
-        fields = SOURCE_FIELDS if driver == "generic_scpi_source" else DMM_FIELDS
-        allowed = tuple(fields) + ("error_query",)
+        allowed = tuple(spec.fields)
         data = self.mapping(data, field, allowed)
         if data is None:
             return None
-        required = ("set_volts", "get_volts") if driver == "generic_scpi_source" else ("read_volts",)
         values: dict[str, Any] = {}
         ok = True
         for key in allowed:
             if key not in data:
-                if key in required:
+                if key in spec.required:
                     self.problem(f"{field}.{key}", "missing")
                     ok = False
                 continue
             templates = data[key]
-            if key == "setup":
+            listed = key in spec.lists
+            if listed:
                 if not isinstance(templates, list):
-                    self.problem(f"{field}.setup", f"must be a list of commands, found {_kind(templates)}")
+                    self.problem(f"{field}.{key}", f"must be a list of commands, found {_kind(templates)}")
                     ok = False
                     continue
             else:
                 templates = [templates]
             for i, template in enumerate(templates):
-                where = f"{field}.{key}" + (f"[{i}]" if key == "setup" else "")
-                reason = _template_problem(template, fields.get(key, set()))
+                where = f"{field}.{key}" + (f"[{i}]" if listed else "")
+                reason = _template_problem(template, spec.fields[key])
                 if reason:
                     self.problem(where, reason)
                     ok = False
-            values[key] = tuple(templates) if key == "setup" else templates[0]
+            values[key] = tuple(templates) if listed else templates[0]
         if not ok:
             return None
-        return SourceCommands(**values) if driver == "generic_scpi_source" else DmmCommands(**values)
+        return spec.build(**values)
 
     def axes(self, data: Any, instruments: dict) -> dict[str, AxisConfig]:
         if data is None:
@@ -353,15 +366,22 @@ class _Reader:
             return {}
         result = {}
         used: dict[tuple[str, str], str] = {}
-        refused_templates: set[str] = set()  # one problem per instrument, not one per axis it carries
+        refused_instruments: set[str] = set()  # one problem per instrument, not one per axis it carries
+        envelope_unit: tuple[str, Unit] | None = None  # (the first axis on a usable source, its unit)
         for axis in AXES:
             field = f"axes.{axis}"
             if axis not in section:
                 self.problem(field, "missing (every axis x, y, z needs a channel)")
                 continue
-            entry = self.mapping(section[axis], field, ("instrument", "channel", "angstrom_per_volt") + LIMIT_FIELDS)
+            entry = self.mapping(section[axis], field)
             if entry is None:
                 continue
+            # The fields an axis takes are named after its instrument's unit: find it before judging them.
+            driver = _source_driver(instruments, entry.get("instrument"))
+            unit = driver.unit if driver is not None else _unit_named_in(entry)
+            calibration = unit.calibration_field
+            self.known(entry, field, ("instrument", "channel") + ((calibration,) if calibration else ())
+                       + tuple(unit.limit_fields().values()))
             name = self.text(entry, "instrument", field)
             inst = None
             if name is not None:
@@ -369,37 +389,52 @@ class _Reader:
                     self.problem(f"{field}.instrument", f"no instrument {name!r} under instruments")
                 else:
                     inst = instruments[name]
-                    if inst is not None and inst.driver not in SOURCE_DRIVERS:
+                    if inst is not None and registry.source(inst.driver) is None:
                         self.problem(f"{field}.instrument", f"{name} is a {inst.driver}, not a voltage source")
                         inst = None
-            channel = self.channel(entry, field, inst)
+            if inst is None:
+                driver = None
+            elif envelope_unit is None:
+                envelope_unit = (axis, unit)
+            elif unit != envelope_unit[1]:
+                first, first_unit = envelope_unit
+                self.problem(f"{field}.instrument", f"{name} takes {unit.plural}, but axis {first}'s instrument takes "
+                                                    f"{first_unit.plural}: the three axes share one envelope, in one unit")
+                inst = driver = None
+            channel = self.channel(entry, field, driver)
             if name is not None and channel is not None:
                 if (name, channel) in used:
                     self.problem(f"{field}.channel", f"{name} channel {channel} already carries axis {used[name, channel]}")
                 used[name, channel] = axis
-            apv = self.number(entry, "angstrom_per_volt", field)
-            if apv == 0.0:
-                self.problem(f"{field}.angstrom_per_volt", "must not be 0")
-                apv = None
-            limits = self.limits(entry, field, inst)
-            if inst is not None and inst.driver == "generic_scpi_source" and inst.commands is not None \
-                    and channel is not None and limits is not None and name not in refused_templates:
-                reason = set_volts_problem(inst.commands.set_volts, channel, limits)
-                if reason:
-                    self.problem(f"instruments.{name}.commands.set_volts", f"{reason} (axis {axis})")
-                    refused_templates.add(name)
-            if None not in (name, channel, apv, limits):
-                result[axis] = AxisConfig(axis, name, channel, apv, limits)
+            if calibration is None:
+                angstrom_per_unit = unit.angstrom_per_unit
+            else:
+                angstrom_per_unit = self.number(entry, calibration, field)
+                if angstrom_per_unit == 0.0:
+                    self.problem(f"{field}.{calibration}", "must not be 0")
+                    angstrom_per_unit = None
+            limits = self.limits(entry, field, unit, driver)
+            templates_usable = driver is not None and (driver.templates is None or inst.commands is not None)
+            if templates_usable and driver.check_axis is not None and channel is not None and limits is not None \
+                    and name not in refused_instruments:
+                found = driver.check_axis(inst, channel, limits)
+                if found:
+                    where, reason = found
+                    self.problem(f"instruments.{name}.{where}", f"{reason} (axis {axis})")
+                    refused_instruments.add(name)
+            if None not in (name, channel, angstrom_per_unit, limits):
+                result[axis] = AxisConfig(axis, name, channel, angstrom_per_unit, limits)
         return result
 
-    def channel(self, entry: dict, field: str, inst: InstrumentConfig | None) -> str | None:
+    def channel(self, entry: dict, field: str, driver: SourceDriver | None) -> str | None:
         if "channel" not in entry or entry["channel"] is None:
             self.problem(f"{field}.channel", "missing")
             return None
         value = entry["channel"]
-        if inst is not None and inst.driver == "keysight_b2900":
-            if isinstance(value, bool) or value not in range(1, keysight_b2900.CHANNELS_MAX + 1):
-                self.problem(f"{field}.channel", f"a B2900 channel is 1 or 2, found {value!r}")
+        if driver is not None and driver.channel_numbers is not None:
+            if isinstance(value, bool) or value not in driver.channel_numbers:
+                self.problem(f"{field}.channel",
+                             f"a {driver.label} channel is {_one_of(driver.channel_numbers)}, found {value!r}")
                 return None
         elif (isinstance(value, bool) or not isinstance(value, (int, str))
               or (isinstance(value, int) and value.bit_length() > 64) or not _CHANNEL_NAME.fullmatch(str(value))):
@@ -408,50 +443,55 @@ class _Reader:
             return None
         return str(value)
 
-    def limits(self, entry: dict, field: str, inst: InstrumentConfig | None) -> ChannelLimits | None:
-        values = {key: self.number(entry, key, field, required=(key != "settle_s"), default=0.0 if key == "settle_s" else None)
-                  for key in LIMIT_FIELDS}
-        lo, hi, step, slew, settle = (values[k] for k in LIMIT_FIELDS)
+    def limits(self, entry: dict, field: str, unit: Unit, driver: SourceDriver | None) -> ChannelLimits | None:
+        names = unit.limit_fields()
+        values = {attr: self.number(entry, key, field, required=(attr != "settle_s"),
+                                    default=0.0 if attr == "settle_s" else None)
+                  for attr, key in names.items()}
+        lo, hi, step, slew, settle = (values[attr] for attr in names)
+        u = unit.symbol
         ok = None not in values.values()
         if lo is not None and lo > 0:
-            self.problem(f"{field}.min_volts", f"must be <= 0 V: the limits must include 0 V, the origin (found {lo:g})")
+            self.problem(f"{field}.{names['minimum']}",
+                         f"must be <= 0 {u}: the limits must include 0 {u}, the origin (found {lo:g})")
             ok = False
         if hi is not None and hi < 0:
-            self.problem(f"{field}.max_volts", f"must be >= 0 V: the limits must include 0 V, the origin (found {hi:g})")
+            self.problem(f"{field}.{names['maximum']}",
+                         f"must be >= 0 {u}: the limits must include 0 {u}, the origin (found {hi:g})")
             ok = False
         if lo is not None and hi is not None and lo == hi:
-            self.problem(f"{field}.max_volts", "equals min_volts: the channel could never move")
+            self.problem(f"{field}.{names['maximum']}", f"equals {names['minimum']}: the channel could never move")
             ok = False
-        for key, value in (("max_step_volts", step), ("max_slew_volts_per_s", slew)):
+        for attr, value in (("max_step", step), ("max_slew_per_s", slew)):
             if value is not None and not value > 0:
-                self.problem(f"{field}.{key}", f"must be positive, found {value:g}")
+                self.problem(f"{field}.{names[attr]}", f"must be positive, found {value:g}")
                 ok = False
         if settle is not None and not 0 <= settle <= SETTLE_MAX_S:
             self.problem(f"{field}.settle_s", f"must be between 0 and {SETTLE_MAX_S:g} s, found {settle:g}")
             ok = False
-        if ok and inst is not None and inst.driver == "keysight_b2900":
-            largest = keysight_b2900.VOLTAGE_RANGES_VOLTS[-1]
+        if ok and driver is not None and driver.largest_level is not None:
+            largest = driver.largest_level
             if max(abs(lo), abs(hi)) > largest:
-                self.problem(f"{field}.max_volts" if abs(hi) >= abs(lo) else f"{field}.min_volts",
-                             f"beyond the B2900's largest range, {largest:g} V")
+                self.problem(f"{field}.{names['maximum'] if abs(hi) >= abs(lo) else names['minimum']}",
+                             f"beyond the {driver.label}'s largest range, {largest:g} {u}")
                 ok = False
         if ok:
             width = hi - lo
             if width / slew > RAMP_MAX_S:
-                self.problem(f"{field}.max_slew_volts_per_s",
-                             f"too slow: a move across the whole range ({width:g} V) would take {width / slew:.3g} s "
-                             f"at {slew:g} V/s, more than the {RAMP_MAX_S:g} s allowed (which bounds every move and every "
-                             f"return to zero); give at least {width / RAMP_MAX_S:.3g} V/s, or narrow the limits")
+                self.problem(f"{field}.{names['max_slew_per_s']}",
+                             f"too slow: a move across the whole range ({width:g} {u}) would take {width / slew:.3g} s "
+                             f"at {slew:g} {u}/s, more than the {RAMP_MAX_S:g} s allowed (which bounds every move and every "
+                             f"return to zero); give at least {width / RAMP_MAX_S:.3g} {u}/s, or narrow the limits")
                 ok = False
             if width / step > RAMP_WRITES_MAX:
-                self.problem(f"{field}.max_step_volts",
-                             f"too small: a move across the whole range ({width:g} V) would take {width / step:.3g} "
-                             f"writes, more than the {RAMP_WRITES_MAX} allowed; give at least {width / RAMP_WRITES_MAX:.3g} V, "
+                self.problem(f"{field}.{names['max_step']}",
+                             f"too small: a move across the whole range ({width:g} {u}) would take {width / step:.3g} "
+                             f"writes, more than the {RAMP_WRITES_MAX} allowed; give at least {width / RAMP_WRITES_MAX:.3g} {u}, "
                              "or narrow the limits")
                 ok = False
         if not ok:
             return None
-        return ChannelLimits(lo, hi, max_step=step, max_slew_per_s=slew, settle_s=settle)
+        return ChannelLimits(lo, hi, max_step=step, max_slew_per_s=slew, settle_s=settle, unit=u)
 
     def readout(self, data: Any, instruments: dict) -> ReadoutConfig | None:
         field = "current_readout"
@@ -462,23 +502,24 @@ class _Reader:
         if entry is None:
             return None
         name = self.text(entry, "dmm", field)
-        inst = None
+        driver: DmmDriver | None = None
         if name is not None:
             if name not in instruments:
                 self.problem(f"{field}.dmm", f"no instrument {name!r} under instruments")
                 name = None
-            else:
-                inst = instruments[name]
-                if inst is not None and inst.driver not in DMM_DRIVERS:
-                    self.problem(f"{field}.dmm", f"{name} is a {inst.driver}, not a DMM")
+            elif instruments[name] is not None:
+                driver = registry.dmm(instruments[name].driver)
+                if driver is None:
+                    self.problem(f"{field}.dmm", f"{name} is a {instruments[name].driver}, not a DMM")
                     name = None
-        preset = inst is not None and inst.driver == "keysight_dmm"
+        # A DMM that offers only some integration times and ranges is held to them; any other to the bounds.
+        choices = None if driver is None else driver.nplc_choices
         nplc = self.number(entry, "nplc", field)
-        if nplc is not None and (nplc not in keysight_dmm.NPLC_CHOICES if preset else not 0 < nplc <= NPLC_MAX):
-            choices = ", ".join(f"{n:g}" for n in keysight_dmm.NPLC_CHOICES)
-            self.problem(f"{field}.nplc", f"{nplc:g} is not offered (choose one of {choices})" if preset
+        if nplc is not None and (nplc not in choices if choices else not 0 < nplc <= NPLC_MAX):
+            self.problem(f"{field}.nplc", f"{nplc:g} is not offered (choose one of {_listed(choices)})" if choices
                          else f"must be positive and at most {NPLC_MAX:g} power-line cycles, found {nplc:g}")
             nplc = None
+        ranges = None if driver is None else driver.ranges_volts
         range_volts: float | None = None
         range_ok = True
         raw = entry.get("range_volts")
@@ -491,9 +532,8 @@ class _Reader:
             range_volts = self.number(entry, "range_volts", field)
             if range_volts is None:
                 range_ok = False
-            elif preset and range_volts not in keysight_dmm.RANGES_VOLTS:
-                ranges = ", ".join(f"{r:g}" for r in keysight_dmm.RANGES_VOLTS)
-                self.problem(f"{field}.range_volts", f"no {range_volts:g} V range (choose one of {ranges}, or AUTO)")
+            elif ranges and range_volts not in ranges:
+                self.problem(f"{field}.range_volts", f"no {range_volts:g} V range (choose one of {_listed(ranges)}, or AUTO)")
                 range_ok = False
             elif not range_volts > 0:
                 self.problem(f"{field}.range_volts", "must be positive, or AUTO")
@@ -545,6 +585,32 @@ class _Reader:
 
 def _join(field: str, key: str) -> str:
     return f"{field}.{key}" if field else key
+
+
+def _listed(numbers: tuple[float, ...]) -> str:
+    return ", ".join(f"{n:g}" for n in numbers)
+
+
+def _one_of(numbers: tuple[int, ...]) -> str:
+    """1 or 2; 1, 2 or 4."""
+    words = [str(n) for n in numbers]
+    return words[0] if len(words) == 1 else f"{', '.join(words[:-1])} or {words[-1]}"
+
+
+def _source_driver(instruments: Mapping[str, InstrumentConfig | None], name: Any) -> SourceDriver | None:
+    """The source driver of instrument `name`, if it names a usable instrument with one (reporting nothing)."""
+    inst = instruments.get(name) if isinstance(name, str) else None
+    return None if inst is None else registry.source(inst.driver)
+
+
+def _unit_named_in(entry: dict) -> Unit:
+    """The unit an axis's field names are in, when its instrument does not say: the first registered unit
+    any of whose limit fields it has, else the first registered unit (volts)."""
+    units = registry.source_units()
+    for unit in units:
+        if any(key in entry for key in unit.limit_fields().values() if key != "settle_s"):
+            return unit
+    return units[0]
 
 
 def _kind(value: Any) -> str:

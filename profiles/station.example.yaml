@@ -64,7 +64,8 @@ instruments:
 
 axes:
   # Per axis: the instrument and channel carrying its offset, the piezo calibration, and the
-  # channel's limits. The safety envelope enforces them on every write:
+  # channel's limits, in the unit of the instrument (volts for every driver above; the field names
+  # follow the unit, see drivers/units.py). The safety envelope enforces them on every write:
   #   min_volts, max_volts   no voltage outside [min, max] is ever written (must include 0 V, the origin)
   #   max_step_volts         the largest change one write may make; longer moves are ramped ...
   #   max_slew_volts_per_s   ... at no more than this rate, within a move and across moves: before

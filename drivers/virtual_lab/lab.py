@@ -114,7 +114,7 @@ class VirtualLab:
         self.amplifier: SR570Amplifier | None = None
         self._servers: dict[str, _Server] = {}
         self._threads: list[threading.Thread] = []
-        self._axes = {(a.instrument, a.channel): (i, a.angstrom_per_volt)
+        self._axes = {(a.instrument, a.channel): (i, a.angstrom_per_unit)
                       for i, a in enumerate(station.axes[x] for x in ("x", "y", "z"))}
         for name in station.source_instruments():
             inst = station.instruments[name]

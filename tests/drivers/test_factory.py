@@ -109,3 +109,18 @@ def test_dry_run_of_generic_instruments_reads_through_their_templates(tmp_path):
         assert microscope.readout.read_current() == pytest.approx(1e-9)
     commands = [c for _, i, c in read_audit(tmp_path / "audit.log") if i == "dmm (dry run)"]
     assert commands == ["*IDN?", "RANGE 10", "ERR?", "MEAS:VOLT?"]
+
+
+def test_a_dry_run_on_a_driver_in_metres_moves_it_in_metres_within_its_envelope(tmp_path, metre_stage):
+    import yaml
+
+    path = tmp_path / "station.yaml"
+    path.write_text(yaml.safe_dump(metre_stage.STATION))
+    audit = tmp_path / "audit.log"
+    with open_microscope(load_station(path), audit_path=audit, dry_run=True, sleep=lambda s: None) as microscope:
+        microscope.positioner.move_to((0.0, 0.0, 0.5))  # 0.5 Å: 5 steps of 0.1 Å
+        assert microscope.positioner.read_back() == pytest.approx((0.0, 0.0, 0.5))
+        with pytest.raises(LimitError, match=r"channel stage:z to \+3e-09 m is outside its limits \[-2e-09, 2e-09\] m"):
+            microscope.positioner.move_to((0.0, 0.0, 30.0))
+    z_writes = [c for _, i, c in read_audit(audit) if i == "stage (dry run)" and c.startswith("POSz ")]
+    assert z_writes == [f"POSz {k * 1e-11:.9e}" for k in (1, 2, 3, 4, 5, 4, 3, 2, 1)] + ["POSz 0.000000000e+00"]

@@ -35,7 +35,7 @@ def test_shipped_example_loads_with_every_axis_on_its_channel():
     assert station.visa_backend == "@py"
     assert [station.axes[a].channel_id for a in "xyz"] == ["piezo_xy:1", "piezo_xy:2", "piezo_z:1"]
     assert station.axes["z"].limits.maximum == 4.0
-    assert station.axes["z"].angstrom_per_volt == 5.0
+    assert station.axes["z"].angstrom_per_unit == 5.0
     assert station.source_instruments() == ["piezo_xy", "piezo_z"]
     assert station.readout.amplifier == SR570Config("/dev/ttyUSB0", "1 nA/V", False)
     assert station.readout.amplifier.gain_volts_per_amp == pytest.approx(1e9)
@@ -514,3 +514,58 @@ def test_lift_on_a_station_file_it_must_not_run_or_read_is_one_line_exit_2(tmp_p
     result = nanofab("lift", "--station", str(station), "--tip", "D", "--profiles", str(tmp_path / "profiles"), timeout=60)
     one_error_line(result, f"{station}: ", expected)
     assert not (tmp_path / "ran").exists()
+
+
+# --- an axis's fields are named after its instrument's unit (a driver in metres, registered by the test)
+
+
+def test_an_axis_on_a_driver_in_metres_takes_its_limits_in_metres_and_no_calibration(tmp_path, metre_stage):
+    station = load_station(write(tmp_path, metre_stage.STATION))
+    z = station.axes["z"]
+    assert z.channel_id == "stage:z" and z.angstrom_per_unit == 1e10
+    assert (z.limits.minimum, z.limits.maximum, z.limits.max_step, z.limits.unit) == (-2e-9, 2e-9, 1e-11, "m")
+
+
+def test_an_axis_in_metres_refuses_volt_fields_and_names_its_own(tmp_path, metre_stage):
+    data = copy.deepcopy(metre_stage.STATION)
+    data["axes"]["x"]["angstrom_per_volt"] = 20.0
+    data["axes"]["y"]["max_volts"] = data["axes"]["y"].pop("max_metres")
+    assert problems(tmp_path, data) == [
+        "axes.x.angstrom_per_volt: unknown field (expected one of instrument, channel, min_metres, max_metres, "
+        "max_step_metres, max_slew_metres_per_s, settle_s)",
+        "axes.y.max_volts: unknown field (expected one of instrument, channel, min_metres, max_metres, "
+        "max_step_metres, max_slew_metres_per_s, settle_s)",
+        "axes.y.max_metres: missing",
+    ]
+
+
+def test_the_checks_of_an_axis_in_metres_speak_metres(tmp_path, metre_stage):
+    data = copy.deepcopy(metre_stage.STATION)
+    data["axes"]["x"]["min_metres"] = 1e-10
+    data["axes"]["y"]["max_metres"] = 6e-9
+    data["axes"]["z"]["max_slew_metres_per_s"] = 1e-12
+    assert problems(tmp_path, data) == [
+        "axes.x.min_metres: must be <= 0 m: the limits must include 0 m, the origin (found 1e-10)",
+        "axes.y.max_metres: beyond the stage's largest range, 5e-09 m",
+        "axes.z.max_slew_metres_per_s: too slow: a move across the whole range (4e-09 m) would take 4e+03 s at "
+        "1e-12 m/s, more than the 120 s allowed (which bounds every move and every return to zero); give at least "
+        "3.33e-11 m/s, or narrow the limits",
+    ]
+
+
+def test_axes_on_instruments_of_different_units_are_refused(tmp_path, metre_stage):
+    data = copy.deepcopy(metre_stage.STATION)
+    data["instruments"]["piezo_xy"] = example_data()["instruments"]["piezo_xy"]
+    data["axes"]["x"] = example_data()["axes"]["x"]
+    assert problems(tmp_path, data) == [
+        "axes.y.instrument: stage takes metres, but axis x's instrument takes volts: the three axes share one "
+        "envelope, in one unit",
+        "axes.z.instrument: stage takes metres, but axis x's instrument takes volts: the three axes share one "
+        "envelope, in one unit",
+    ]
+
+
+def test_an_axis_whose_instrument_is_unknown_is_read_in_the_unit_its_fields_name(tmp_path, metre_stage):
+    data = copy.deepcopy(metre_stage.STATION)
+    data["axes"]["z"]["instrument"] = "stage_2"
+    assert problems(tmp_path, data) == ["axes.z.instrument: no instrument 'stage_2' under instruments"]
