@@ -41,6 +41,7 @@ import yaml
 
 from drivers import yamlfile
 from nanofab_cli import profile_format, profile_schema
+from nanofab_cli.agent import kinds
 from nanofab_cli.files import NotRegularFileError, read_regular_file, write_atomically, write_durably
 from nanofab_cli.profile_format import SchemaVersionError
 from nanofab_cli.profile_schema import SchemaError
@@ -119,6 +120,8 @@ class TipMemory:
     created: str = field(default_factory=now_iso)
     origin: str = "fresh"
     """Where the memory started: 'fresh' (R-agent) or 'pretrained' (P-agent)."""
+    agent_kind: str = kinds.DEFAULT_KIND
+    """The kind of its agent (agent/kinds.py), which rebuilds it from agent_state and names its files."""
 
     @property
     def experiment_in_progress(self) -> dict[str, Any] | None:

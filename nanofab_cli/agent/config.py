@@ -1,4 +1,4 @@
-"""The agent's hyper-parameters, with the paper's values as defaults, and the four variants of Fig. 2D."""
+"""The Q-agent's hyper-parameters, with the paper's values as defaults, and the four variants of Fig. 2D."""
 
 from __future__ import annotations
 
@@ -73,7 +73,9 @@ class AgentConfig:
 
 
 VARIANTS = ("both", "model-based", "rupture-avoidance", "baseline")
-"""The four agents of Fig. 2D, best first, as the paper orders them."""
+"""The four agents of Fig. 2D, best first, as the paper orders them: the Q-agent's variants.
+
+Written here only; the registry (kinds.py) gives them to `simulate --agent` and to the report's order."""
 
 
 def variant_config(variant: str, base: AgentConfig | None = None) -> AgentConfig:

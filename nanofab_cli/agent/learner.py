@@ -1,8 +1,9 @@
-"""The lifting agent: acting, recording experience and training, for a batch of independent runs.
+"""The paper's Q-agent (kind `q-network`): acting, recording experience and training, for a batch of independent runs.
 
 One microscope is a batch of one run; `simulate` advances many runs together. Every tensor has the
 run as its leading dimension and no step loops over runs. The agent does no I/O: it is given
 lattice positions and outcomes and returns actions; `state_dict` gives everything it knows as tensors.
+It satisfies interface.LiftingAgent, which is all the simulation, the lift engine and the loaders use.
 """
 
 from __future__ import annotations
@@ -12,13 +13,16 @@ from dataclasses import asdict
 import torch
 
 from nanofab_cli.agent import dyna, lattice, network
-from nanofab_cli.agent.config import AgentConfig
+from nanofab_cli.agent.config import AgentConfig, variant_config
 from nanofab_cli.agent.replay import Batch, Experience, columns, network_units
 from nanofab_cli.agent.targets import boltzmann, expected_sarsa_target, return_bounds
 
 
 class Agent:
     """Q-network, target network, Adam, experience and random generator of `runs` independent agents."""
+
+    kind = "q-network"
+    """Its name in the registry of agent kinds (kinds.py)."""
 
     def __init__(self, config: AgentConfig, runs: int, seed: int = 0):
         self.config = config
@@ -30,6 +34,11 @@ class Agent:
         self.experience = Experience(runs)
         self.episodes = torch.zeros(runs, dtype=torch.long)
         self.train_steps = torch.zeros(runs, dtype=torch.long)
+
+    @classmethod
+    def create(cls, variant: str, runs: int, seed: int = 0, base: AgentConfig | None = None) -> "Agent":
+        """A new agent of one of the four variants of Fig. 2D (config.VARIANTS), from `base` (default: the paper's)."""
+        return cls(variant_config(variant, base), runs, seed=seed)
 
     @property
     def runs(self) -> int:
@@ -62,6 +71,15 @@ class Agent:
     def end_episode(self) -> None:
         """Count one more episode of experience for every run."""
         self.episodes += 1
+
+    def mark_inherited(self) -> None:
+        """Every transition recorded so far came from another tip (see replay.Experience: they are replayed,
+        but the environment model's known rupture and success positions are this tip's own)."""
+        self.experience.mark_inherited()
+
+    def reseed(self, seed: int) -> None:
+        """Restart the random generator (actions, replay and model samples) from `seed`."""
+        self.generator.manual_seed(seed)
 
     # -- training -----------------------------------------------------------------------------------
 
@@ -116,6 +134,10 @@ class Agent:
         agent.select(rows)
         return agent
 
+    def snapshot(self, row: int) -> list[float]:
+        """Run `row`'s live network parameters (network.LAYOUT, flat), from which the report draws V (Fig. 2C)."""
+        return self.params[row].tolist()
+
     def state_dict(self) -> dict:
         """Everything the agent knows, as tensors and plain values (no objects), safe to save and reload."""
         return {
@@ -131,11 +153,13 @@ class Agent:
 
     @classmethod
     def from_state_dict(cls, state: dict) -> "Agent":
+        """The agent whose state_dict `state` is."""
         agent = cls(AgentConfig(**state["config"]), runs=state["params"].shape[0])
         agent.load_state_dict(state)
         return agent
 
     def load_state_dict(self, state: dict) -> None:
+        """Return to `state` (a state_dict of an agent of as many runs)."""
         self.params = state["params"].clone()
         self.target_params = state["target_params"].clone()
         self.adam_state = {k: v.clone() for k, v in state["adam"].items()}

@@ -29,7 +29,7 @@ import torch
 
 from drivers.factory import Microscope
 from drivers.signals import Stopped, deferred, describe
-from nanofab_cli.agent import Agent, lattice
+from nanofab_cli.agent import kinds, lattice
 from nanofab_cli.agent.dyna import RUPTURE_REWARD, STEP_REWARD, SUCCESS_REWARD
 from nanofab_cli.episode.detection import Calibration, StepOutcome, classify_step
 from nanofab_cli.episode.states import TERMINAL, State, check_transition
@@ -150,7 +150,7 @@ class LiftEngine:
         self.max_episodes = max_episodes
         self.observers = observers or []
         self.sleep = sleep
-        self.agent = Agent.from_state_dict(memory.agent_state)
+        self.agent = kinds.get(memory.agent_kind).from_state(memory.agent_state)
         self.state = State.APPROACH
         self.reference_current: float | None = calibration.baseline_current_amps
         self.pause_reason = ""
@@ -332,7 +332,7 @@ class LiftEngine:
         record = self._episode["record"]
         finished = record["outcome"] == "success" or record["episode"] >= self.max_episodes
         if record["episode"] in VALUE_SNAPSHOT_EPISODES or finished:
-            record["value_snapshot_params"] = [round(v, 7) for v in self.agent.params[0].tolist()]
+            record["value_snapshot_params"] = [round(v, 7) for v in self.agent.snapshot(0)]
         self._save_episode(record, finished)
         if finished:
             self._go(State.DONE)

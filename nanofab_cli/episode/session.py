@@ -13,7 +13,7 @@ from typing import Any, Callable
 
 from drivers.factory import SimulatedStation, open_microscope
 from drivers.simulated.corridor import load_trajectory
-from nanofab_cli.agent import Agent, AgentConfig
+from nanofab_cli.agent import kinds
 from nanofab_cli.episode.detection import Calibration
 from nanofab_cli.episode.engine import (
     DEFAULT_MAX_EPISODES,
@@ -51,15 +51,19 @@ class LiftRequest:
     dry_run: bool = False
 
 
-def starting_memory(tip: str, origin: str, seed: int) -> TipMemory:
-    """A tip memory from the shipped P-agent or from random weights (R-agent), seeded."""
+def starting_memory(tip: str, origin: str, seed: int, kind: str = kinds.DEFAULT_KIND) -> TipMemory:
+    """A tip memory from the shipped P-agent (of its own kind) or a fresh agent of `kind` (R-agent), seeded.
+
+    What the pretrained agent knew came from another tip: it is marked inherited, and its random
+    generator starts from this tip's seed."""
     if origin == "pretrained":
         pretrained = load_pretrained()
-        agent = Agent.from_state_dict(pretrained.agent_state)
-        agent.generator.manual_seed(seed)
-        agent.experience.mark_inherited()
-        return TipMemory(tip=tip, agent_state=agent.state_dict(), origin="pretrained")
-    return TipMemory(tip=tip, agent_state=Agent(AgentConfig(), runs=1, seed=seed).state_dict(), origin="fresh")
+        agent = kinds.get(pretrained.agent_kind).from_state(pretrained.agent_state)
+        agent.reseed(seed)
+        agent.mark_inherited()
+        return TipMemory(tip=tip, agent_state=agent.state_dict(), agent_kind=agent.kind, origin="pretrained")
+    agent = kinds.get(kind).create(runs=1, seed=seed)
+    return TipMemory(tip=tip, agent_state=agent.state_dict(), agent_kind=agent.kind, origin="fresh")
 
 
 class DryRunStore(TipStore):

@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from nanofab_cli.agent import Agent
+from nanofab_cli.agent.interface import LiftingAgent
 from nanofab_cli.store import TipMemory, now_iso, save_pretrained
 
 
@@ -17,10 +17,10 @@ class FirstSuccess:
 
     def __init__(self) -> None:
         self.run: int | None = None
-        self.agent: Agent | None = None
+        self.agent: LiftingAgent | None = None
         self._rank: tuple[int, int] | None = None
 
-    def __call__(self, run: int, agent: Agent) -> None:
+    def __call__(self, run: int, agent: LiftingAgent) -> None:
         rank = (int(agent.episodes[0]), run)
         if self._rank is None or rank < self._rank:
             self.run, self.agent, self._rank = run, agent, rank
@@ -41,7 +41,7 @@ def save_agent(folder: Path, keeper: FirstSuccess, settings: dict[str, Any]) -> 
         "settings": settings,
         "confirmation": None,
     }
-    memory = TipMemory(tip="pretrained", agent_state=keeper.agent.state_dict(), experiments=[provenance],
-                       origin="pretrained")
+    memory = TipMemory(tip="pretrained", agent_state=keeper.agent.state_dict(), agent_kind=keeper.agent.kind,
+                       experiments=[provenance], origin="pretrained")
     save_pretrained(Path(folder), memory)
     return True

@@ -10,7 +10,8 @@ import numpy as np
 import torch
 
 from drivers.simulated.corridor import Corridor
-from nanofab_cli.agent import Agent, AgentConfig, lattice, variant_config
+from nanofab_cli.agent import AgentConfig, kinds, lattice
+from nanofab_cli.agent.interface import LiftingAgent
 from nanofab_cli.simulation.environment import LiftingTask
 
 # Value-function snapshots of the showcase run (for the report's Fig. 2C) after these episodes.
@@ -67,7 +68,7 @@ def simulate_variant(
     seed: int = 0,
     base_config: AgentConfig | None = None,
     on_progress: Callable[[Progress], None] | None = None,
-    on_success: Callable[[int, Agent], None] | None = None,
+    on_success: Callable[[int, LiftingAgent], None] | None = None,
 ) -> VariantResult:
     """Advance `runs` agents of one variant together until each succeeds or reaches max_episodes.
 
@@ -75,8 +76,7 @@ def simulate_variant(
     the results do not depend on how threaded kernels split their sums.
     """
     started = time.perf_counter()
-    config = variant_config(variant, base_config)
-    agent = Agent(config, runs, seed=seed)
+    agent = kinds.of_variant(variant).create(variant, runs, seed=seed, base=base_config)
     task = LiftingTask(corridor)
     records = [RunRecord(run=i) for i in range(runs)]
     showcase = Showcase(run=0)
@@ -134,5 +134,5 @@ def simulate_variant(
         agent.train()
         if showcase.run in run_ids.tolist() and episode in SNAPSHOT_EPISODES:
             row = run_ids.tolist().index(showcase.run)
-            showcase.snapshots.append({"episode": episode, "params": agent.params[row].tolist()})
+            showcase.snapshots.append({"episode": episode, "params": agent.snapshot(row)})
     return VariantResult(variant, records, showcase, time.perf_counter() - started)

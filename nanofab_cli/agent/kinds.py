@@ -1,0 +1,116 @@
+"""The registry of agent kinds: for each, its variants, how to make and rebuild one, its arrays and its figure.
+
+A kind is a way of lifting with its own state: the paper's Q-agent (`q-network`: a dueling
+Q-network trained by Expected SARSA on prioritized replay and Dyna-style model samples, with rupture
+avoidance) is the one kind so far. Its four variants (Fig. 2D) are its configurations, and they are
+the `simulate --agent` choices; a profile records the kind of its agent, so that a tip keeps it.
+
+This module and everything it imports load no torch: `simulate --help`, the report of a results
+file and the profile's metadata read the registry without it. A kind names its agent class and its
+profile arrays as `module:attribute` and they are imported when an agent is made or a profile read.
+
+A new kind adds its modules (its agent class, which satisfies interface.LiftingAgent, and its
+ProfileArrays) and one entry to KINDS; nothing that drives agents changes.
+"""
+
+from __future__ import annotations
+
+import importlib
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+from nanofab_cli.agent.config import VARIANTS as Q_NETWORK_VARIANTS
+
+if TYPE_CHECKING:
+    from nanofab_cli.agent.interface import LiftingAgent, ProfileArrays
+
+
+class UnknownKindError(ValueError):
+    """A kind of agent that this nanofab does not know (a profile written by another nanofab, or a typo)."""
+
+
+@dataclass(frozen=True)
+class AgentKind:
+    """One kind of agent: what the registry knows of it without importing it."""
+
+    name: str
+    """Its name in profiles (meta.yaml's agent_kind) and results files."""
+    summary: str
+    """One line on what it does."""
+    variants: tuple[str, ...]
+    """Its configurations that `simulate --agent` offers, the default first."""
+    agent_class: str
+    """`module:attribute` of its agent class, which satisfies interface.LiftingAgent."""
+    profile_arrays: str
+    """`module:attribute` of its interface.ProfileArrays: its files of arrays in a tip's profile."""
+    figure: str | None
+    """The report's figure of its snapshots (report/job.py's FIGURE_NAMES key), None if it has none."""
+
+    @property
+    def default_variant(self) -> str:
+        """The variant a tip's fresh agent of this kind is made as."""
+        return self.variants[0]
+
+    def agent_type(self) -> type[LiftingAgent]:
+        """Its agent class (imported now: it loads torch)."""
+        return _resolve(self.agent_class)
+
+    def create(self, variant: str | None = None, runs: int = 1, seed: int = 0, base: Any = None) -> LiftingAgent:
+        """A new agent of `runs` runs of `variant` (default: the kind's default), seeded, from the base configuration."""
+        return self.agent_type().create(variant or self.default_variant, runs, seed=seed, base=base)
+
+    def from_state(self, state: dict[str, Any]) -> LiftingAgent:
+        """The agent whose state_dict `state` is (a tip's memory, a pretrained agent)."""
+        return self.agent_type().from_state_dict(state)
+
+    def arrays(self) -> ProfileArrays:
+        """Its arrays in a tip's profile (imported now)."""
+        return _resolve(self.profile_arrays)
+
+
+def _resolve(reference: str) -> Any:
+    module, _, attribute = reference.partition(":")
+    return getattr(importlib.import_module(module), attribute)
+
+
+Q_NETWORK = AgentKind(
+    name="q-network",
+    summary="the paper's agent: a dueling Q-network, Expected SARSA, Dyna-style model samples, rupture avoidance",
+    variants=Q_NETWORK_VARIANTS,
+    agent_class="nanofab_cli.agent.learner:Agent",
+    profile_arrays="nanofab_cli.agent.q_profile:ARRAYS",
+    figure="value_function",
+)
+
+KINDS: dict[str, AgentKind] = {kind.name: kind for kind in (Q_NETWORK,)}
+"""Every kind this nanofab knows, by name, in the order the report and `simulate --agent` list them."""
+
+DEFAULT_KIND = Q_NETWORK.name
+"""The kind of a tip's agent unless another is chosen, and of every profile and results file that names none."""
+
+VARIANTS: tuple[str, ...] = tuple(v for kind in KINDS.values() for v in kind.variants)
+"""Every variant of every kind: the `simulate --agent` choices and the report's order (Fig. 2D's four first)."""
+
+
+def get(name: str) -> AgentKind:
+    """The kind called `name`; UnknownKindError naming the kinds this nanofab knows."""
+    if not isinstance(name, str) or name not in KINDS:
+        raise UnknownKindError(f"{name!r:.40} is not a kind of agent this nanofab knows (it knows {', '.join(KINDS)})")
+    return KINDS[name]
+
+
+def of_variant(variant: str) -> AgentKind:
+    """The kind whose variant `variant` is; UnknownKindError listing the variants."""
+    for kind in KINDS.values():
+        if variant in kind.variants:
+            return kind
+    raise UnknownKindError(f"unknown agent variant {variant!r}; choose one of {', '.join(VARIANTS)}")
+
+
+def implied_kind(variant: str) -> str:
+    """The kind of a variant named in a results file that names no kind: its own if registered, else the
+    Q-agent's (every results file written before kinds existed is the Q-agent's)."""
+    for kind in KINDS.values():
+        if variant in kind.variants:
+            return kind.name
+    return DEFAULT_KIND
