@@ -1,9 +1,12 @@
-"""The bytes of a generation's four files: written from a tip's memory, and read back and checked.
+"""The bytes of a generation's files: written from a tip's memory, and read back and checked.
 
-No I/O here (store.py reads and writes the files): each `decode_*` takes a file's bytes and returns
-what it holds, or raises SchemaError naming the field and the problem. Reading never runs code from
-a profile: tensors load with `weights_only=True`, arrays with `allow_pickle=False`, metadata with
-`drivers.yamlfile.load` (safe_load's rules, numbers as a person writes them), the episode log with `json`.
+A generation holds meta.yaml (the tip's records, the agent's kind and configuration), episodes.json
+(the episode log) and the files of its agent's kind (interface.ProfileArrays.files; the Q-agent's
+are weights.pt and experience.npz). No I/O here (store.py reads and writes the files): each
+`decode_*` takes a file's bytes and returns what it holds, or raises SchemaError naming the field and
+the problem. Reading never runs code from a profile: tensors load with `weights_only=True`, arrays
+with `allow_pickle=False`, metadata with `drivers.yamlfile.load` (safe_load's rules, numbers as a
+person writes them), the episode log with `json`.
 """
 
 from __future__ import annotations
@@ -17,15 +20,10 @@ import torch
 import yaml
 
 from drivers import yamlfile
-from nanofab_cli import profile_schema
-from nanofab_cli.profile_schema import SchemaError
-
-EXPERIENCE_ARRAYS = ("data", "priority", "size", "max_priority", "inherited")
-"""The arrays of experience.npz the agent reads; the rupture and success positions beside them are for people."""
-
-
-class SchemaVersionError(SchemaError):
-    """A profile of another schema version: not damaged, written by another nanofab."""
+from nanofab_cli import field_checks, profile_schema
+from nanofab_cli.agent import kinds
+from nanofab_cli.agent.interface import ArrayFile
+from nanofab_cli.profile_schema import SchemaError, SchemaVersionError  # noqa: F401  (the store imports them here)
 
 
 class _ProfileDumper(yaml.SafeDumper):
@@ -43,95 +41,57 @@ def dump_yaml(document: dict[str, Any]) -> bytes:
     return yaml.dump(document, Dumper=_ProfileDumper, sort_keys=False).encode()
 
 
-# -- the agent's state as tensors and arrays ------------------------------------------------------------
-
-
-def weights_tensors(state: dict[str, Any]) -> dict[str, torch.Tensor]:
-    """The tensors of weights.pt for an agent's state: each network layer, Adam's state, the counts, the generator."""
-    from nanofab_cli.agent import network
-
-    out: dict[str, torch.Tensor] = {}
-    for prefix, flat in (("live", state["params"]), ("target", state["target_params"])):
-        for name, tensor in network.views(flat).items():
-            out[f"{prefix}.{name}"] = tensor.clone()
-    for name, tensor in state["adam"].items():
-        out[f"adam.{name}"] = tensor.clone()
-    out["episodes"] = state["episodes"].clone()
-    out["train_steps"] = state["train_steps"].clone()
-    out["generator"] = state["generator"].clone()
-    return out
-
-
-def agent_state(weights: dict[str, torch.Tensor], experience: dict[str, np.ndarray], config: dict) -> dict:
-    """The agent's state_dict (Agent.from_state_dict) from checked weights, experience and configuration."""
-    from nanofab_cli.agent import network
-
-    def flat(prefix: str) -> torch.Tensor:
-        return torch.cat([weights[f"{prefix}.{name}"].reshape(weights[f"{prefix}.{name}"].shape[0], -1)
-                          for name, _ in network.LAYOUT], dim=1)
-
-    return {
-        "config": config,
-        "params": flat("live"),
-        "target_params": flat("target"),
-        "adam": {k.split(".", 1)[1]: v for k, v in weights.items() if k.startswith("adam.")},
-        "experience": {k: torch.from_numpy(np.array(v)) for k, v in experience.items()},
-        "episodes": weights["episodes"],
-        "train_steps": weights["train_steps"],
-        "generator": weights["generator"],
-    }
-
-
-def terminal_positions(experience: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
-    """This tip's rupture and success positions (Å) of run 0, for a reader of the profile (the agent derives
-    its own); those inherited from a pretrained memory are not this tip's and are left out."""
-    from nanofab_cli.agent import lattice
-
-    data, size = experience["data"], experience["size"]
-    if data.shape[0] == 0 or data.shape[1] == 0:
-        return np.zeros((0, 3)), np.zeros((0, 3))
-    inherited = int(experience["inherited"][0]) if "inherited" in experience else 0
-    rows = data[0, inherited : int(size[0])]
-    terminal = rows[:, 8] > 0
-    s2 = rows[:, 5:8] * np.asarray(lattice.STEP_ANGSTROM)
-    return s2[terminal & (rows[:, 4] < 0)], s2[terminal & (rows[:, 4] > 0)]
-
-
 # -- writing ------------------------------------------------------------------------------------------
 
 
-def encode_generation(memory, schema_version: int, saved: str) -> dict[str, bytes]:
-    """The four files of one generation of `memory` (a store.TipMemory), saved at `saved`, as bytes."""
+def schema_version_for(kind: str) -> int:
+    """The oldest schema that holds a profile of `kind`: 1 for the Q-agent's (which schema 1 implies), else 2.
+
+    So every nanofab, older ones included, reads the Q-agent's profiles as before, and refuses by the
+    version, in one line, a profile of a kind it cannot know."""
+    return 1 if kind == profile_schema.KIND_OF_SCHEMA_1 else 2
+
+
+def encode_generation(memory, saved: str) -> dict[str, bytes]:
+    """The files of one generation of `memory` (a store.TipMemory), saved at `saved`, as bytes."""
+    kind = kinds.get(memory.agent_kind)
+    profile = kind.arrays()
     state = memory.agent_state
-    experience = {k: v.numpy() for k, v in state["experience"].items()}
+    version = schema_version_for(kind.name)
     meta = {
-        "schema_version": schema_version,
+        "schema_version": version,
         "tip": memory.tip,
         "created": memory.created,
         "saved": saved,
         "origin": memory.origin,
-        "agent_config": dict(state["config"]),
+        **({"agent_kind": kind.name} if version >= 2 else {}),
+        "agent_config": profile.config(state),
         "experiments": memory.experiments,
-        "episodes_in_memory": int(state["episodes"].max()) if state["episodes"].numel() else 0,
+        "episodes_in_memory": profile.episodes_in_memory(state),
     }
-    weights = io.BytesIO()
-    torch.save(weights_tensors(state), weights)
-    arrays = io.BytesIO()
-    ruptures, successes = terminal_positions(experience)
-    np.savez(arrays, **experience, rupture_positions_angstrom=ruptures, success_positions_angstrom=successes)
-    return {
-        "meta.yaml": dump_yaml(meta),
-        "weights.pt": weights.getvalue(),
-        "experience.npz": arrays.getvalue(),
-        "episodes.json": json.dumps(memory.episodes).encode(),
-    }
+    arrays = profile.arrays(state)
+    files = {"meta.yaml": dump_yaml(meta)}
+    for spec in profile.files:
+        files[spec.name] = encode_arrays(spec, arrays[spec.name])
+    files["episodes.json"] = json.dumps(memory.episodes).encode()
+    return files
+
+
+def encode_arrays(spec: ArrayFile, arrays: dict[str, Any]) -> bytes:
+    """A file of tensors (torch.save of a mapping) or of arrays (numpy's npz)."""
+    buffer = io.BytesIO()
+    if profile_schema.is_tensor_file(spec):
+        torch.save(arrays, buffer)
+    else:
+        np.savez(buffer, **arrays)
+    return buffer.getvalue()
 
 
 # -- reading ------------------------------------------------------------------------------------------
 
 
-def decode_meta(raw: bytes, schema_version: int) -> dict[str, Any]:
-    """meta.yaml: the fields, the agent's configuration and the experiments, checked."""
+def decode_meta(raw: bytes) -> dict[str, Any]:
+    """meta.yaml: the fields, the agent's kind and configuration and the experiments, checked."""
     try:
         meta = yamlfile.load(raw.decode("utf-8"))
     except (UnicodeDecodeError, yaml.YAMLError, RecursionError) as exc:
@@ -139,36 +99,39 @@ def decode_meta(raw: bytes, schema_version: int) -> dict[str, Any]:
     if not isinstance(meta, dict) or "schema_version" not in meta:
         raise SchemaError("", "no schema_version; not a nanofab profile")
     version = meta["schema_version"]
-    if not profile_schema.is_int(version) or version != schema_version:
-        raise SchemaVersionError("", f"schema_version {version!r:.20} is not the one this nanofab reads "
-                                     f"({schema_version}); use a matching nanofab version")
-    return profile_schema.check_meta(meta)
+    if not field_checks.is_int(version) or version not in profile_schema.SCHEMA_VERSIONS:
+        readable = ", ".join(str(v) for v in profile_schema.SCHEMA_VERSIONS)
+        raise SchemaVersionError("", f"schema_version {version!r:.20} is not one this nanofab reads "
+                                     f"({readable}); use a matching nanofab version")
+    return profile_schema.check_meta(meta, version)
 
 
-def decode_weights(raw: bytes) -> dict[str, torch.Tensor]:
-    """weights.pt: the networks, Adam's state, the counts and the random generator, checked."""
-    try:
-        weights = torch.load(io.BytesIO(raw), weights_only=True)
-    except Exception as exc:  # torch raises many types for a damaged file
-        raise SchemaError("", f"damaged ({exc.__class__.__name__}: {str(exc)[:80]})") from None
-    return profile_schema.check_weights(weights)
+def decode_arrays(spec: ArrayFile, raw: bytes, kind: kinds.AgentKind) -> dict[str, Any]:
+    """One of the kind's files: its arrays, checked against a fresh agent's and then by the kind."""
+    reference = profile_schema.reference_arrays(kind.name)[spec.name]
+    if profile_schema.is_tensor_file(spec):
+        try:
+            arrays = torch.load(io.BytesIO(raw), weights_only=True)
+        except Exception as exc:  # torch raises many types for a damaged file
+            raise SchemaError("", f"damaged ({exc.__class__.__name__}: {str(exc)[:80]})") from None
+    else:
+        try:
+            with np.load(io.BytesIO(raw), allow_pickle=False) as npz:
+                names = [k for k in npz.files if k not in spec.for_people]
+                if not spec.others_refused:
+                    names = [k for k in names if k in reference]
+                arrays = {k: npz[k] for k in names}
+        except Exception as exc:  # zipfile, numpy's format reader and its refusal of pickles raise many types
+            raise SchemaError("", f"damaged ({exc.__class__.__name__})") from None
+    profile_schema.check_arrays(spec, arrays, reference)
+    kind.arrays().check(spec.name, arrays)
+    return arrays
 
 
-def decode_experience(raw: bytes) -> dict[str, np.ndarray]:
-    """experience.npz: the transitions, their priorities and the counts, checked."""
-    try:
-        with np.load(io.BytesIO(raw), allow_pickle=False) as npz:
-            experience = {k: npz[k] for k in EXPERIENCE_ARRAYS if k in npz}
-    except Exception as exc:  # zipfile, numpy's format reader and its refusal of pickles raise many types
-        raise SchemaError("", f"damaged ({exc.__class__.__name__})") from None
-    profile_schema.check_experience(experience)
-    return experience
-
-
-def decode_episodes(raw: bytes) -> list[dict[str, Any]]:
-    """episodes.json: the episode records, checked."""
+def decode_episodes(raw: bytes, kind: kinds.AgentKind | None = None) -> list[dict[str, Any]]:
+    """episodes.json: the episode records, checked (their snapshots of the agent by its kind)."""
     try:
         episodes = json.loads(raw.decode("utf-8"))
     except (UnicodeDecodeError, ValueError, RecursionError) as exc:
         raise SchemaError("", f"damaged ({exc.__class__.__name__})") from None
-    return profile_schema.check_episodes(episodes)
+    return profile_schema.check_episodes(episodes, None if kind is None else kind.arrays().check_snapshot)

@@ -1,28 +1,44 @@
 """What each file of a tip's profile may hold, checked once as it is read (store.load_generation).
 
 store.py reads the bytes; the checks here say whether what they hold is a profile this nanofab can
-use, and if not, which field is wrong. A file that passes gives an agent that `Agent.from_state_dict`
-takes and that can act and train, and records that `lift`, `deposit-check` and `report` can read.
+use, and if not, which field is wrong. A file that passes gives an agent that its kind rebuilds
+(`kinds.get(kind).from_state`) and that can act and train, and records that `lift`, `deposit-check`
+and `report` can read.
 
-The agent's arrays are checked against a fresh agent's own state (`reference_weights`,
-`reference_experience`): the same names, dtypes and shapes, the network's layout (network.LAYOUT)
-included, with the replay capacity (the number of transitions) the only free dimension. A profile
-holds one agent (runs = 1): a tip is one microscope.
+What every profile holds is checked here: the metadata, the experiments and the episode log, and
+the names, dtypes and shapes of the agent's arrays. Which arrays those are, and what else they
+must satisfy, is the agent kind's (interface.ProfileArrays; the Q-agent's are in agent/q_profile.py):
+each array is checked against the same array of a fresh agent of its kind (`reference_arrays`),
+with the free lengths the kind names (the number of transitions) the only ones that may differ.
+A profile holds one agent (runs = 1): a tip is one microscope.
+
+Schema 1 is the Q-agent's profile, and names no kind; schema 2 names its agent's kind
+(`agent_kind`), whose files follow. A profile is written in the oldest schema that holds it
+(profile_format.schema_version_for), so that every nanofab keeps reading the Q-agent's profiles and
+an older one refuses another kind's by its schema version, instead of misreading its files.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import math
-import typing
 from functools import lru_cache
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 import torch
 
+from nanofab_cli.agent import kinds
+from nanofab_cli.agent.interface import ArrayFile
+from nanofab_cli.field_checks import SchemaError, choice, integer, is_number, mapping, number, sequence, text
+from nanofab_cli.field_checks import found as _found
+
 RUNS = 1
 """Agents in a tip's memory: one microscope is a batch of one run."""
+
+SCHEMA_VERSIONS = (1, 2)
+"""The schema versions this nanofab reads (and writes: profile_format.schema_version_for)."""
+KIND_OF_SCHEMA_1 = kinds.Q_NETWORK.name
+"""Schema 1 names no kind: its profiles are the Q-agent's."""
 
 EXPERIMENT_STATES = ("running", "success", "limit", "abandoned")
 EPISODE_OUTCOMES = ("rupture", "success")
@@ -30,77 +46,23 @@ ORIGINS = ("fresh", "pretrained")
 META_FIELDS = ("schema_version", "tip", "created", "saved", "origin", "agent_config", "experiments",
                "episodes_in_memory")
 """Every field nanofab has written into meta.yaml since schema 1; any other is refused."""
+META_FIELDS_2 = META_FIELDS + ("agent_kind",)
+"""Schema 2's fields: schema 1's and the agent's kind (required)."""
+
+SNAPSHOT_FIELD = "value_snapshot_params"
+"""The episode record's snapshot of the agent (LiftingAgent.snapshot), from which the report draws its
+kind's figure; so named when the Q-agent's value function was the only such figure."""
 
 MAX_POSITION_ANGSTROM = 1.0e4
 """|x|, |y|, |z| of a recorded position: 1 µm, far beyond any offset of a lift (a few tens of Å)."""
-MAX_LATTICE_INDEX = (1 << 15) - 1
-"""A lattice index must fit the 16 bits per axis of `lattice.key`."""
 
 
-class SchemaError(ValueError):
-    """One field of a profile's file holds what a profile may not: the field's path and the problem."""
-
-    def __init__(self, field: str, problem: str):
-        super().__init__(f"{field}: {problem}")
-        self.field, self.problem = field, problem
+class SchemaVersionError(SchemaError):
+    """A profile that is not damaged but that this nanofab cannot read: another schema version, or a kind
+    of agent it does not know. Written by another nanofab: the remedy is that nanofab, not a fresh start."""
 
 
 # -- scalars -----------------------------------------------------------------------------------------
-
-
-def _found(value: Any) -> str:
-    text = repr(value)
-    return text if len(text) <= 40 else text[:37] + "..."
-
-
-def is_int(value: Any) -> bool:
-    """An integer, and not a bool (YAML and JSON `true` are not counts)."""
-    return isinstance(value, int) and not isinstance(value, bool)
-
-
-def is_number(value: Any) -> bool:
-    return isinstance(value, (int, float)) and not isinstance(value, bool)
-
-
-def integer(field: str, value: Any, low: int | None = None, high: int | None = None) -> int:
-    if not is_int(value):
-        raise SchemaError(field, f"must be a whole number, found {_found(value)}")
-    if (low is not None and value < low) or (high is not None and value > high):
-        raise SchemaError(field, f"must lie in [{low}, {high if high is not None else '...'}], found {value}")
-    return value
-
-
-def number(field: str, value: Any) -> float:
-    """A finite number (ints included)."""
-    if not is_number(value) or not math.isfinite(value):
-        raise SchemaError(field, f"must be a finite number, found {_found(value)}")
-    return float(value)
-
-
-def text(field: str, value: Any, optional: bool = True) -> str | None:
-    if value is None and optional:
-        return None
-    if not isinstance(value, str):
-        raise SchemaError(field, f"must be text{' or null' if optional else ''}, found {_found(value)}")
-    return value
-
-
-def choice(field: str, value: Any, allowed: tuple[str, ...]) -> str:
-    if not isinstance(value, str) or value not in allowed:
-        raise SchemaError(field, f"must be one of {', '.join(allowed)}, found {_found(value)}")
-    return value
-
-
-def mapping(field: str, value: Any) -> dict:
-    if not isinstance(value, dict) or not all(isinstance(k, str) for k in value):
-        raise SchemaError(field, f"must be a mapping (name: value), found {_found(value)}")
-    return value
-
-
-def sequence(field: str, value: Any) -> list:
-    if not isinstance(value, list):
-        raise SchemaError(field, f"must be a list, found {_found(value)}")
-    return value
 
 
 def position(field: str, value: Any) -> None:
@@ -116,15 +78,18 @@ def position(field: str, value: Any) -> None:
 # -- meta.yaml ---------------------------------------------------------------------------------------
 
 
-def check_meta(meta: dict[str, Any]) -> dict[str, Any]:
-    """meta.yaml's document, whose schema_version the store has checked: its fields, the agent's
-    configuration and the experiments."""
-    unknown = sorted(str(k) for k in meta if k not in META_FIELDS)
+def check_meta(meta: dict[str, Any], version: int = 1) -> dict[str, Any]:
+    """meta.yaml's document, whose schema_version (`version`) the store has checked: its fields, the
+    agent's kind and configuration, and the experiments. A kind this nanofab does not know is a
+    SchemaVersionError (not damage)."""
+    fields = META_FIELDS if version == 1 else META_FIELDS_2
+    unknown = sorted(str(k) for k in meta if k not in fields)
     if unknown:
         raise SchemaError(unknown[0], "not a field of a profile's metadata")
-    for key in ("tip", "agent_config", "experiments"):
+    for key in ("tip", "agent_config", "experiments") + (("agent_kind",) if version >= 2 else ()):
         if key not in meta:
             raise SchemaError(key, "missing")
+    kind = agent_kind(meta)
     text("tip", meta["tip"], optional=False)
     for key in ("created", "saved"):
         text(key, meta.get(key))
@@ -132,63 +97,29 @@ def check_meta(meta: dict[str, Any]) -> dict[str, Any]:
         choice("origin", meta["origin"], ORIGINS)
     if "episodes_in_memory" in meta:
         integer("episodes_in_memory", meta["episodes_in_memory"], low=0)
-    check_agent_config(meta["agent_config"])
+    check_agent_config(meta["agent_config"], kind)
     check_experiments(meta["experiments"])
     return meta
 
 
-# Ranges beyond AgentConfig's own checks: what a training run can do in reasonable time and memory.
-_CONFIG_RANGES: dict[str, tuple[float, float, str]] = {
-    "T_act": (0.0, math.inf, "must be positive"),
-    "gamma": (0.0, 1.0, "must lie in [0, 1)"),
-    "learning_rate": (0.0, 1.0, "must lie in (0, 1]"),
-    "batch_size": (1, 10_000, "must lie in [1, 10000]"),
-    "model_fraction": (0.0, 1.0, "must lie in [0, 1)"),
-    "target_update_period": (1, 1_000_000, "must lie in [1, 1000000]"),
-    "steps_per_episode": (0, 100_000, "must lie in [0, 100000]"),
-    "max_train_steps": (0, 100_000, "must lie in [0, 100000] (2000 steps take about 0.3 s)"),
-    "dyna_max_walk": (0, 1_000, "must lie in [0, 1000]"),
-    "priority_exponent": (0.0, 10.0, "must lie in [0, 10]"),
-    "priority_epsilon": (0.0, 1.0, "must lie in (0, 1]"),
-    "input_scale_per_angstrom": (0.0, 1000.0, "must lie in (0, 1000]"),
-}
-_OPEN_LOW = {"T_act", "learning_rate", "priority_epsilon", "input_scale_per_angstrom"}
-_OPEN_HIGH = {"gamma", "model_fraction"}
-
-
-def check_agent_config(config: Any) -> None:
-    """agent_config: AgentConfig's fields only, each of its type and range.
-
-    A missing field takes AgentConfig's default, as it does for the profiles written before that
-    field existed (the shipped pretrained agent has no `bounded_target`)."""
-    from nanofab_cli.agent import AgentConfig
-
-    mapping("agent_config", config)
-    hints = typing.get_type_hints(AgentConfig)
-    names = [f.name for f in dataclasses.fields(AgentConfig)]
-    for key, value in config.items():
-        field = f"agent_config.{key}"
-        if key not in names:
-            raise SchemaError(field, f"not a setting of the agent (the settings are {', '.join(names)})")
-        kind = hints[key]
-        if kind is bool:
-            if not isinstance(value, bool):
-                raise SchemaError(field, f"must be true or false, found {_found(value)}")
-            continue
-        if kind is int:
-            integer(field, value)
-        else:
-            number(field, value)
-        if key in _CONFIG_RANGES:
-            low, high, problem = _CONFIG_RANGES[key]
-            below = value <= low if key in _OPEN_LOW else value < low
-            above = value >= high if key in _OPEN_HIGH else value > high
-            if below or above:
-                raise SchemaError(field, f"{problem}, found {value}")
+def agent_kind(meta: dict[str, Any]) -> kinds.AgentKind:
+    """The kind of the profile's agent: named by schema 2, the Q-agent's in schema 1."""
+    if "agent_kind" not in meta:
+        return kinds.get(KIND_OF_SCHEMA_1)
+    name = text("agent_kind", meta["agent_kind"], optional=False)
     try:
-        AgentConfig(**config)
-    except (TypeError, ValueError) as exc:
-        raise SchemaError("agent_config", str(exc)) from None
+        return kinds.get(name)
+    except kinds.UnknownKindError as exc:
+        raise SchemaVersionError("agent_kind", f"{exc}; read this profile with the nanofab that wrote it, "
+                                               "or with one that has that kind (nanofab_cli/agent/kinds.py)") from None
+
+
+def check_agent_config(config: Any, kind: kinds.AgentKind | None = None) -> None:
+    """agent_config: the configuration of the agent's kind (the Q-agent's: AgentConfig's fields), checked by it."""
+    try:
+        (kind or kinds.get(KIND_OF_SCHEMA_1)).arrays().check_config(config)
+    except SchemaError as exc:
+        raise SchemaError("agent_config" + (f".{exc.field}" if exc.field else ""), exc.problem) from None
 
 
 # -- experiments (meta.yaml) and episodes (episodes.json) ------------------------------------------------
@@ -238,13 +169,15 @@ def _check_confirmation(field: str, c: Any) -> None:
             raise SchemaError(f"{field}.image.sha256", f"must be 64 hexadecimal digits, found {_found(sha)}")
 
 
-def check_episodes(episodes: Any) -> list[dict[str, Any]]:
+def check_episodes(episodes: Any, check_snapshot: Callable[[str, list], None] | None = None) -> list[dict[str, Any]]:
     """The episode log: a list of records, each with its experiment, number and outcome.
 
     `final_position` and `trajectory` are optional here (the report says so when it needs them), but
-    what a record holds must be of its type: it is read by lift (resume), deposit-check and report."""
-    from nanofab_cli.agent import network
-
+    what a record holds must be of its type: it is read by lift (resume), deposit-check and report.
+    A record's snapshot of the agent is a list that its kind checks (`check_snapshot`, the Q-agent's
+    by default)."""
+    if check_snapshot is None:
+        check_snapshot = kinds.get(KIND_OF_SCHEMA_1).arrays().check_snapshot
     if not isinstance(episodes, list):
         raise SchemaError("", f"must be a list of episode records, found {_found(episodes)}")
     for i, r in enumerate(episodes):
@@ -270,120 +203,66 @@ def check_episodes(episodes: Any) -> list[dict[str, Any]]:
         if r.get("trajectory") is not None:
             for k, point in enumerate(sequence(f"{field}.trajectory", r["trajectory"])):
                 position(f"{field}.trajectory[{k}]", point)
-        if r.get("value_snapshot_params") is not None:
-            params = sequence(f"{field}.value_snapshot_params", r["value_snapshot_params"])
-            if len(params) != network.N_PARAMS or not all(is_number(v) and math.isfinite(v) for v in params):
-                raise SchemaError(f"{field}.value_snapshot_params",
-                                  f"must be the network's {network.N_PARAMS} finite parameters")
+        if r.get(SNAPSHOT_FIELD) is not None:
+            check_snapshot(f"{field}.{SNAPSHOT_FIELD}", sequence(f"{field}.{SNAPSHOT_FIELD}", r[SNAPSHOT_FIELD]))
     return episodes
 
 
-# -- weights.pt and experience.npz --------------------------------------------------------------------
+# -- the agent's arrays (weights.pt and experience.npz for the Q-agent) --------------------------------
 
 
-@lru_cache(maxsize=1)
-def reference_weights() -> dict[str, tuple[torch.dtype, tuple[int, ...]]]:
-    """Name -> (dtype, shape) of every tensor of weights.pt, from a fresh agent of one run."""
-    from nanofab_cli.agent import Agent, AgentConfig
-    from nanofab_cli.profile_format import weights_tensors
-
-    state = Agent(AgentConfig(), RUNS).state_dict()
-    return {k: (v.dtype, tuple(v.shape)) for k, v in weights_tensors(state).items()}
-
-
-@lru_cache(maxsize=1)
-def reference_experience() -> dict[str, tuple[np.dtype, tuple[int, ...]]]:
-    """Name -> (dtype, shape) of every array of experience.npz; dimension 1 of data and priority (the
-    number of transitions) is free and given as 0."""
-    from nanofab_cli.agent.replay import Experience
-
-    return {k: (v.numpy().dtype, tuple(v.shape)) for k, v in Experience(RUNS).state_dict().items()}
+@lru_cache(maxsize=None)
+def reference_arrays(kind_name: str) -> dict[str, dict[str, tuple[Any, tuple[int, ...]]]]:
+    """File -> array name -> (dtype, shape) of a fresh agent of one run of the kind; the arrays for people
+    are left out, and a free length is that of a fresh agent (0 transitions)."""
+    kind = kinds.get(kind_name)
+    profile = kind.arrays()
+    written = profile.arrays(kind.create(runs=RUNS).state_dict())
+    return {
+        spec.name: {k: (v.dtype, tuple(v.shape)) for k, v in written[spec.name].items() if k not in spec.for_people}
+        for spec in profile.files
+    }
 
 
-OPTIONAL_EXPERIENCE = ("inherited",)
-"""Arrays that profiles written before them lack (nothing inherited)."""
+def is_tensor_file(spec: ArrayFile) -> bool:
+    """A .pt file holds torch tensors; any other (.npz) numpy arrays."""
+    return spec.name.endswith(".pt")
 
 
-def check_weights(weights: Any) -> dict[str, torch.Tensor]:
-    """weights.pt: the tensors of the live and target networks, Adam's moments and step, the episode and
-    training-step counts and the random generator's state, each of the reference's dtype and shape."""
-    if not isinstance(weights, dict):
-        raise SchemaError("", f"must hold a mapping of tensors, found a {type(weights).__name__}")
-    reference = reference_weights()
-    for key in weights:
-        if key not in reference:
-            raise SchemaError(str(key)[:40], "not a tensor of an agent's state")
+def check_arrays(spec: ArrayFile, arrays: Any, reference: dict[str, tuple[Any, tuple[int, ...]]]) -> None:
+    """One file's arrays: a mapping holding every array of the reference (the optional ones may be missing),
+    each of the reference's dtype and shape (the free lengths aside) and finite if it holds floats; and,
+    if the file refuses others, nothing else."""
+    tensors = is_tensor_file(spec)
+    if not isinstance(arrays, dict):
+        raise SchemaError("", f"must hold a mapping of {'tensors' if tensors else 'arrays'}, "
+                              f"found a {type(arrays).__name__}")
+    if spec.others_refused:
+        for key in arrays:
+            if key not in reference and key not in spec.for_people:
+                raise SchemaError(str(key)[:40], f"not {'a tensor' if tensors else 'an array'} of an agent's state")
     for key, (dtype, shape) in reference.items():
-        if key not in weights:
-            raise SchemaError(key, "missing")
-        tensor = weights[key]
-        if not isinstance(tensor, torch.Tensor):
-            raise SchemaError(key, f"must be a tensor, found a {type(tensor).__name__}")
-        if tensor.dtype != dtype or tuple(tensor.shape) != shape:
-            raise SchemaError(key, f"must be {_describe(dtype, shape)}, found {_describe(tensor.dtype, tuple(tensor.shape))}")
-        if tensor.dtype.is_floating_point and not bool(torch.isfinite(tensor).all()):
-            raise SchemaError(key, "holds values that are not finite (NaN or infinity)")
-    if bool((weights["adam.exp_avg_sq"] < 0).any()):
-        raise SchemaError("adam.exp_avg_sq", "holds negative second moments")
-    for key in ("episodes", "train_steps"):
-        if bool((weights[key] < 0).any()):
-            raise SchemaError(key, "must not be negative")
-    # The agent trains a batch only if every count of training steps agrees (learner._Training).
-    if not torch.equal(weights["adam.step"].double(), weights["train_steps"].double()):
-        raise SchemaError("adam.step", f"{weights['adam.step'].tolist()} differs from train_steps "
-                                       f"{weights['train_steps'].tolist()}")
-    try:
-        torch.Generator().set_state(weights["generator"])
-    except (RuntimeError, ValueError) as exc:
-        raise SchemaError("generator", f"not the state of a random generator ({str(exc)[:60]})") from None
-    return weights
-
-
-def check_experience(experience: dict[str, np.ndarray]) -> None:
-    """experience.npz: the transitions (lattice indices), their priorities, and the counts."""
-    reference = reference_experience()
-    for key, (dtype, shape) in reference.items():
-        if key not in experience:
-            if key in OPTIONAL_EXPERIENCE:
+        if key not in arrays:
+            if key in spec.optional:
                 continue
             raise SchemaError(key, "missing")
-        array = experience[key]
-        free = key in ("data", "priority")  # dimension 1: the number of transitions
-        if free and array.ndim > 1:
-            shape = shape[:1] + (array.shape[1],) + shape[2:]
+        array = arrays[key]
+        if tensors and not isinstance(array, torch.Tensor):
+            raise SchemaError(key, f"must be a tensor, found a {type(array).__name__}")
+        axis = spec.free_axes.get(key)
+        if axis is not None and array.ndim > axis:
+            shape = shape[:axis] + (array.shape[axis],) + shape[axis + 1:]
         if array.dtype != dtype or tuple(array.shape) != shape:
-            wanted = _describe(dtype, shape[:1] + ("n",) + shape[2:] if free else shape)
-            raise SchemaError(key, f"must be {wanted}, found {_describe(array.dtype, array.shape)}")
-        if array.dtype.kind == "f" and not np.isfinite(array).all():
+            wanted = _describe(dtype, shape if axis is None else shape[:axis] + ("n",) + shape[axis + 1:])
+            raise SchemaError(key, f"must be {wanted}, found {_describe(array.dtype, tuple(array.shape))}")
+        if not _finite(array):
             raise SchemaError(key, "holds values that are not finite (NaN or infinity)")
-    data, priority = experience["data"], experience["priority"]
-    if priority.shape[1] != data.shape[1]:
-        raise SchemaError("priority", f"has {priority.shape[1]} transitions, data has {data.shape[1]}")
-    if (priority < 0).any():
-        raise SchemaError("priority", "holds negative priorities")
-    if not (experience["max_priority"] > 0).all():
-        raise SchemaError("max_priority", "must be positive")
-    size = experience["size"]
-    if (size < 0).any() or (size > data.shape[1]).any():
-        raise SchemaError("size", f"{size.tolist()} transitions, but data holds {data.shape[1]}")
-    inherited = experience.get("inherited")
-    if inherited is not None and ((inherited < 0).any() or (inherited > size).any()):
-        raise SchemaError("inherited", f"{inherited.tolist()} must lie between 0 and size {size.tolist()}")
-    _check_transitions(data)
 
 
-def _check_transitions(data: np.ndarray) -> None:
-    """Each row: s (3 lattice indices), a (an action), r (finite), s' (3 lattice indices), terminal (0 or 1)."""
-    from nanofab_cli.agent import lattice
-
-    indices = data[..., [0, 1, 2, 5, 6, 7]]
-    if (indices != np.round(indices)).any() or (np.abs(indices) > MAX_LATTICE_INDEX).any():
-        raise SchemaError("data", f"positions must be whole lattice indices within ±{MAX_LATTICE_INDEX}")
-    actions = data[..., 3]
-    if (actions != np.round(actions)).any() or (actions < 0).any() or (actions >= lattice.N_ACTIONS).any():
-        raise SchemaError("data", f"actions must be whole numbers from 0 to {lattice.N_ACTIONS - 1}")
-    if not np.isin(data[..., 8], (0.0, 1.0)).all():
-        raise SchemaError("data", "terminal flags must be 0 or 1")
+def _finite(array: Any) -> bool:
+    if isinstance(array, torch.Tensor):
+        return not array.dtype.is_floating_point or bool(torch.isfinite(array).all())
+    return array.dtype.kind != "f" or bool(np.isfinite(array).all())
 
 
 def _describe(dtype: Any, shape: tuple) -> str:

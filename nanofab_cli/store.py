@@ -1,8 +1,8 @@
 """The per-tip profile store: the only code that touches profile files.
 
 A tip's memory lives in `<root>/tips/<TIP>/`. Every save writes a complete new *generation* folder
-(`gen-<seq>/`: meta.yaml, weights.pt, experience.npz, episodes.json; the tip's calibration is
-`calibration.yaml` beside them) and then switches the `CURRENT`
+(`gen-<seq>/`: meta.yaml, episodes.json and the files of the agent's kind, for the paper's Q-agent
+weights.pt and experience.npz; the tip's calibration is `calibration.yaml` beside them) and then switches the `CURRENT`
 pointer to it with one atomic rename, so a process killed at any moment (SIGKILL included) leaves
 the previous generation intact and current. The last few generations are kept: discarding an
 episode returns to the one before it, byte for byte. A save that fails (a full disk, a read-only
@@ -13,6 +13,10 @@ Loading never runs code from a profile: weights load with `weights_only=True`, a
 `json` (profile_format.py: the files' bytes). What each file holds is checked once, as it is read
 (profile_schema.py); a file that is not what a profile may hold is refused with a ProfileError
 `FILE: FIELD: problem; what to do`, and nothing is written.
+
+The store knows no agent: a profile records its agent's kind (schema 2 names it, schema 1 is the
+Q-agent's), and the kind names its files and arrays (agent/kinds.py, interface.ProfileArrays). A
+profile of a kind this nanofab does not know is refused in one line, as one of another schema is.
 
 Links. Nothing is written through a symbolic link: the tip's folder, its `lock`, `CURRENT`,
 `calibration.yaml`, the run logs (`audit.log`, `calibrate.log`, `runs/`), a generation and a staging
@@ -40,7 +44,7 @@ from typing import Any
 import yaml
 
 from drivers import yamlfile
-from nanofab_cli import profile_format, profile_schema
+from nanofab_cli import field_checks, profile_format, profile_schema
 from nanofab_cli.agent import kinds
 from nanofab_cli.files import NotRegularFileError, read_regular_file, write_atomically, write_durably
 from nanofab_cli.profile_format import SchemaVersionError
@@ -49,6 +53,8 @@ from nanofab_cli.profile_schema import SchemaError
 log = logging.getLogger(__name__)
 
 SCHEMA_VERSION = 1
+"""The calibration file's schema (calibration.yaml); a generation's is chosen by its agent's kind
+(profile_format.schema_version_for)."""
 KEEP_GENERATIONS = 3
 TIP_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,63}")
 """A tip name, matched whole (fullmatch): see check_tip_name."""
@@ -56,7 +62,8 @@ GENERATION_NAME = re.compile(r"gen-[0-9]{1,12}")
 PROFILES_ENV = "NANOFAB_PROFILES"
 PRETRAINED_ENV = "NANOFAB_PRETRAINED"
 
-_FILES = ("meta.yaml", "weights.pt", "experience.npz", "episodes.json")
+_META, _EPISODES = "meta.yaml", "episodes.json"
+"""The files of every generation; the agent's kind names the others (its arrays), read between these two."""
 _NEVER_LINKS = ("CURRENT", "calibration.yaml", "audit.log", "calibrate.log", "runs")
 """Entries of a tip's folder refused as links. The last three are written by others (the drivers' audit
 log, session.run_log, `calibrate`) with a plain open that follows links: the store refuses them when it
@@ -113,6 +120,7 @@ class TipMemory:
 
     tip: str
     agent_state: dict[str, Any]
+    """The agent's state_dict, as its kind makes and takes it (LiftingAgent.state_dict)."""
     episodes: list[dict[str, Any]] = field(default_factory=list)
     """The episode log: experiment, episode, outcome, steps, final position, times, trajectory."""
     experiments: list[dict[str, Any]] = field(default_factory=list)
@@ -331,7 +339,7 @@ class TipStore:
         except (UnicodeDecodeError, yaml.YAMLError, RecursionError) as exc:
             raise ProfileError(f"{path}: not readable YAML ({exc.__class__.__name__}); {remedy}") from None
         if not isinstance(data, dict) or data.get("schema_version") != SCHEMA_VERSION \
-                or not profile_schema.is_int(data["schema_version"]):
+                or not field_checks.is_int(data["schema_version"]):
             raise ProfileError(f"{path}: not a calibration of schema_version {SCHEMA_VERSION}; {remedy}")
         unknown = sorted(str(k) for k in data if k not in ("schema_version", "tip", "calibration"))
         if unknown:
@@ -375,7 +383,7 @@ class TipStore:
         Any failure to write (ENOSPC, EDQUOT, EROFS, EIO, permissions) is a ProfileError naming the file
         and the reason; what was written of the new generation is removed and the previous one stays current."""
         # Serialised first: a failure here leaves the disk untouched.
-        files = profile_format.encode_generation(memory, SCHEMA_VERSION, saved=now_iso())
+        files = profile_format.encode_generation(memory, saved=now_iso())
         self._check_links()
         previous = self._current_name()
         try:
@@ -437,37 +445,44 @@ class TipStore:
 def load_generation(folder: Path, expected_tip: str | None = None, remedy: str = "") -> TipMemory:
     """Read one generation, every file checked against what it may hold (profile_format, profile_schema).
 
+    meta.yaml is read first: a profile of another schema version, or of a kind of agent this nanofab
+    does not know, is not read further; then the kind's files, then the episode log.
     ProfileError says `FILE: FIELD: problem; remedy`; nothing is written."""
     folder = Path(folder)
     if folder.is_symlink():
         raise _link_refused(folder)
-    for name in _FILES:
+    meta = _decode(folder / _META, remedy, profile_format.decode_meta)
+    kind = profile_schema.agent_kind(meta)
+    specs = kind.arrays().files
+    for name in [spec.name for spec in specs] + [_EPISODES]:
         if not os.path.lexists(folder / name):
             raise ProfileError(f"{folder / name}: missing; the profile is incomplete{_then(remedy)}")
-    decoders = {
-        "meta.yaml": lambda raw: profile_format.decode_meta(raw, SCHEMA_VERSION),
-        "weights.pt": profile_format.decode_weights,
-        "experience.npz": profile_format.decode_experience,
-        "episodes.json": profile_format.decode_episodes,
-    }
-    decoded = {}
-    for name in _FILES:  # meta.yaml first: a profile of another schema version is not read further
-        path = folder / name
-        try:
-            decoded[name] = decoders[name](_read(path, remedy))
-        except SchemaVersionError as exc:
-            raise ProfileError(f"{path}: {exc.problem}") from None
-        except SchemaError as exc:
-            raise _damaged(path, exc, remedy) from None
-    meta = decoded["meta.yaml"]
+    arrays = {}
+    for spec in specs:
+        arrays[spec.name] = _decode(folder / spec.name, remedy,
+                                    lambda raw, spec=spec: profile_format.decode_arrays(spec, raw, kind))
+    episodes = _decode(folder / _EPISODES, remedy, lambda raw: profile_format.decode_episodes(raw, kind))
     return TipMemory(
         tip=expected_tip or meta["tip"],
-        agent_state=profile_format.agent_state(decoded["weights.pt"], decoded["experience.npz"], meta["agent_config"]),
-        episodes=decoded["episodes.json"],
+        agent_state=kind.arrays().state(arrays, meta["agent_config"]),
+        episodes=episodes,
         experiments=list(meta["experiments"] or []),
         created=meta.get("created") or now_iso(),
         origin=meta.get("origin", "fresh"),
+        agent_kind=kind.name,
     )
+
+
+def _decode(path: Path, remedy: str, decode: Any) -> Any:
+    """What one file of a generation holds, decoded and checked; ProfileError naming the file and the field."""
+    raw = _read(path, remedy)
+    try:
+        return decode(raw)
+    except SchemaVersionError as exc:  # not damaged: written by another nanofab, so no fresh start is advised
+        where = f"{exc.field}: " if exc.field else ""
+        raise ProfileError(f"{path}: {where}{exc.problem}") from None
+    except SchemaError as exc:
+        raise _damaged(path, exc, remedy) from None
 
 
 def load_pretrained() -> TipMemory:
