@@ -37,3 +37,5 @@ def report(arguments, tip, tips, out, profiles_root, output_format) -> None:
         console.print(confirmation_table(states))
     for path in figures:
         say(f"figure written to {path}")
+    for note in stats.notes:
+        say(note)

@@ -6,10 +6,11 @@ from pathlib import Path
 
 import click
 
+from nanofab_cli.agent.kinds import VARIANTS
 from nanofab_cli.cli import params
 from nanofab_cli.cli.console import SimulationProgress, console, fail, say, variant_table
 
-AGENT_CHOICES = ("both", "model-based", "rupture-avoidance", "baseline", "all")
+AGENT_CHOICES = VARIANTS + ("all",)
 
 
 @click.command()

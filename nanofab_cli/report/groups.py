@@ -11,6 +11,7 @@ from typing import Any
 
 import numpy as np
 
+from nanofab_cli.agent import kinds
 from nanofab_cli.report import statistics as st
 
 OUTCOMES = ("rupture", "success", "limit")
@@ -65,23 +66,27 @@ class Group:
 
 @dataclass(frozen=True)
 class ValueSnapshot:
-    """The network after one episode, that episode's trajectory and its rupture (None if it succeeded)."""
+    """The agent after one episode, that episode's trajectory and its rupture (None if it succeeded)."""
 
     episode: int
     params: tuple[float, ...]
+    """The agent's snapshot (LiftingAgent.snapshot), which its kind's figure reads: the Q-agent's network."""
     trajectory: np.ndarray | None
     rupture: tuple[float, float, float] | None
 
 
 @dataclass(frozen=True)
 class Showcase:
-    """Value-function snapshots of one experiment, and the vertical plane its trajectories lie in."""
+    """Snapshots of the agent of one experiment (for the Q-agent, its value function), and the vertical
+    plane its trajectories lie in."""
 
     group: str
     experiment: str
     snapshots: tuple[ValueSnapshot, ...]
     direction_xy: tuple[float, float] = (-2**-0.5, -2**-0.5)
     """Unit vector of the plane's lateral coordinate D (the built-in trajectory heads along (-1, -1)/sqrt 2)."""
+    kind: str = kinds.DEFAULT_KIND
+    """The agent's kind (agent/kinds.py), whose figure draws the snapshots (report/job.py)."""
 
 
 @dataclass
@@ -126,6 +131,8 @@ class ReportStatistics:
     settings: dict[str, Any] = field(default_factory=dict)
     group_label: str = "agent variant"
     """What a group is, for axis labels and table headers ("agent variant", "tip")."""
+    notes: list[str] = field(default_factory=list)
+    """What the reader should know about what was not drawn (a kind of agent without a figure)."""
 
     def as_dict(self) -> dict[str, Any]:
         """Plain JSON data; the showcase only by name and episodes (its weights stay in the source)."""
@@ -143,6 +150,7 @@ class ReportStatistics:
             "crossing_height_angstrom": st.CROSSING_HEIGHT_ANGSTROM,
             "groups": [g.as_dict() for g in self.groups],
             "value_function_showcase": showcase,
+            **({"notes": list(self.notes)} if self.notes else {}),
         }
 
 

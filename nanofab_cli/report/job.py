@@ -5,10 +5,11 @@ from __future__ import annotations
 import json
 import math
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any, Callable, Sequence
 
+from nanofab_cli.agent import kinds
 from nanofab_cli.files import unwritable_reason
-from nanofab_cli.report.groups import ReportError, ReportStatistics
+from nanofab_cli.report.groups import ReportError, ReportStatistics, Showcase
 from nanofab_cli.report.sources import load, resolve
 
 FIGURE_NAMES = {
@@ -18,6 +19,30 @@ FIGURE_NAMES = {
     "crossing_density": "crossing_density_z2.png",
     "early_ruptures": "early_ruptures.png",
 }
+
+
+def _value_function(showcase: Showcase):
+    """Fig. 2C: the Q-agent's state value V on the trajectory's plane after each snapshot episode."""
+    from nanofab_cli.report import maps
+    from nanofab_cli.report.value import value_plane  # torch: only when this figure is drawn
+
+    return maps.value_figure(value_plane(showcase))
+
+
+SNAPSHOT_FIGURES: dict[str, Callable[[Showcase], Any]] = {"value_function": _value_function}
+"""The figures of an agent's snapshots, by the name its kind gives (kinds.AgentKind.figure; a FIGURE_NAMES key)."""
+
+
+def snapshot_figure(showcase: Showcase) -> tuple[str | None, str | None]:
+    """The figure (a FIGURE_NAMES key) that draws the showcase's snapshots, chosen by its agent's kind;
+    or None and a note saying why none is drawn."""
+    try:
+        kind = kinds.get(showcase.kind)
+    except kinds.UnknownKindError as exc:
+        return None, f"{showcase.group}: the snapshots of its agent are not drawn: {exc}"
+    if kind.figure not in SNAPSHOT_FIGURES or kind.figure not in FIGURE_NAMES:
+        return None, f"{showcase.group}: agents of kind {kind.name} have no figure of their snapshots; none is drawn"
+    return kind.figure, None
 
 
 def check_out_dir(out_dir: Path) -> None:
@@ -31,7 +56,8 @@ def check_out_dir(out_dir: Path) -> None:
 
 
 def write_figures(stats: ReportStatistics, out_dir: Path) -> list[Path]:
-    """Draw every figure the statistics allow into out_dir; V needs a showcase with saved weights."""
+    """Draw every figure the statistics allow into out_dir; the agent's figure (V for the Q-agent) needs a
+    showcase with saved snapshots and a kind that has one (else a note in stats.notes says so)."""
     # matplotlib (and torch, for V) only when figures are asked for.
     from nanofab_cli.report import figures, maps
 
@@ -47,9 +73,11 @@ def write_figures(stats: ReportStatistics, out_dir: Path) -> list[Path]:
         "early_ruptures": lambda: maps.early_ruptures_figure(stats.groups),
     }
     if stats.showcase is not None:
-        from nanofab_cli.report.value import value_plane
-
-        drawn["value_function"] = lambda: maps.value_figure(value_plane(stats.showcase))
+        figure, note = snapshot_figure(stats.showcase)
+        if figure is not None:
+            drawn[figure] = lambda: SNAPSHOT_FIGURES[figure](stats.showcase)
+        else:
+            stats.notes.append(note)
     written = []
     for key, name in FIGURE_NAMES.items():
         if key not in drawn:

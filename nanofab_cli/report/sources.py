@@ -13,17 +13,18 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from nanofab_cli.agent import kinds
 from nanofab_cli.report.groups import (
     Episode, Experiment, Group, ReportError, ReportStatistics, Showcase, ValueSnapshot, report_statistics,
 )
 from nanofab_cli.simulation.results import ResultsError, read_results
 
 # The agent's lattice step in z (nanofab_cli.agent.lattice.Z_STEP_ANGSTROM); not imported from there
-# because the agent package loads torch, which a table or JSON report does not need.
+# because lattice.py loads torch, which a table or JSON report does not need.
 Z_STEP_ANGSTROM = 0.1
 
-PAPER_ORDER = ("both", "model-based", "rupture-avoidance", "baseline")
-"""Fig. 2D's order of the agent variants; unknown variants follow in the file's order."""
+PAPER_ORDER = kinds.VARIANTS
+"""The order of the agent variants: every kind's, Fig. 2D's four first; unknown variants follow in the file's order."""
 
 
 def load(results: Path | None = None, tips: Sequence[str] = (), profiles_root: Path = Path("profiles")) -> ReportStatistics:
@@ -113,11 +114,24 @@ def _experiment(run: dict[str, Any]) -> Experiment:
     return Experiment(name=f"run {run['run']}", n=n, episodes=tuple(episodes))
 
 
+def variant_kind(variant: dict[str, Any]) -> str:
+    """The agent kind of a results file's variant: the one it names (agent_kind), else the kind its name
+    implies (the Q-agent's for every file written before kinds were recorded)."""
+    kind = variant.get("agent_kind")
+    if kind is None:
+        return kinds.implied_kind(variant["variant"])
+    if not isinstance(kind, str) or not 0 < len(kind) <= 100:
+        raise ReportError(f"variant {variant['variant']}: agent_kind must be the name of a kind of agent, "
+                          f"found {str(kind)[:40]!r}")
+    return kind
+
+
 def _showcase(variant: dict[str, Any]) -> Showcase | None:
     show = variant.get("showcase") or {}
     snapshots = show.get("snapshots") or []
     if not snapshots:
         return None
+    kind = variant_kind(variant)
     run_id = show.get("run", 0)
     record = next((r for r in variant["runs"] if r["run"] == run_id), None)
     ruptures = {} if record is None else dict(zip(record["rupture_episodes"], record["ruptures"]))
@@ -129,4 +143,4 @@ def _showcase(variant: dict[str, Any]) -> Showcase | None:
         rupture = ruptures.get(k)
         items.append(ValueSnapshot(k, tuple(float(p) for p in snap["params"]), trajectory,
                                    None if rupture is None else tuple(float(c) for c in rupture)))
-    return Showcase(variant["variant"], f"run {run_id}", tuple(items))
+    return Showcase(variant["variant"], f"run {run_id}", tuple(items), kind=kind)

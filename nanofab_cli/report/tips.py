@@ -13,10 +13,12 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from nanofab_cli.agent import kinds
 from nanofab_cli.deposit import experiment_state
 from nanofab_cli.report.groups import (
     Episode, Experiment, Group, ReportError, ReportStatistics, Showcase, ValueSnapshot, report_statistics,
 )
+from nanofab_cli.profile_schema import SNAPSHOT_FIELD
 from nanofab_cli.store import ProfileError, TipStore
 
 COUNTED_STATES = ("confirmed", "unconfirmed", "rejected", "agent failure")
@@ -45,12 +47,13 @@ def tip_group(tip: str, experiments: list[dict[str, Any]], episodes: list[dict[s
     return Group(tip, tuple(counted)), states
 
 
-def tip_showcase(tip: str, experiments: list[dict[str, Any]], episodes: list[dict[str, Any]]) -> Showcase | None:
-    """The value-function snapshots of the tip's latest counted experiment that has them."""
+def tip_showcase(tip: str, experiments: list[dict[str, Any]], episodes: list[dict[str, Any]],
+                 kind: str = kinds.DEFAULT_KIND) -> Showcase | None:
+    """The snapshots of the agent (of kind `kind`) in the tip's latest counted experiment that has them."""
     for experiment in reversed(experiments):
         if experiment_state(experiment) not in COUNTED_STATES:
             continue
-        records = [r for r in episodes if r["experiment"] == experiment["number"] and r.get("value_snapshot_params")]
+        records = [r for r in episodes if r["experiment"] == experiment["number"] and r.get(SNAPSHOT_FIELD)]
         if not records:
             continue
         snapshots = []
@@ -58,10 +61,10 @@ def tip_showcase(tip: str, experiments: list[dict[str, Any]], episodes: list[dic
             trajectory = r.get("trajectory")
             rupture = r.get("final_position") if r["outcome"] == "rupture" else None
             snapshots.append(ValueSnapshot(
-                int(r["episode"]), tuple(float(v) for v in r["value_snapshot_params"]),
+                int(r["episode"]), tuple(float(v) for v in r[SNAPSHOT_FIELD]),
                 None if trajectory is None else np.asarray(trajectory, dtype=float).reshape(-1, 3),
                 None if rupture is None else tuple(float(c) for c in rupture)))
-        return Showcase(tip, f"{tip}/{experiment['number']}", tuple(snapshots))
+        return Showcase(tip, f"{tip}/{experiment['number']}", tuple(snapshots), kind=kind)
     return None
 
 
@@ -82,7 +85,7 @@ def from_tips(tips: Sequence[str], profiles_root: Path) -> ReportStatistics:
             raise ReportError(f"tip {tip}: an episode record the report cannot read ({exc.__class__.__name__}: {exc})") from None
         if not group.experiments:
             raise ReportError(f"tip {tip} has no finished experiment to report")
-        showcase = showcase or tip_showcase(tip, memory.experiments, memory.episodes)
+        showcase = showcase or tip_showcase(tip, memory.experiments, memory.episodes, memory.agent_kind)
         groups.append(group)
         states[tip] = dict(counts)
     return report_statistics(groups, f"tips {', '.join(tips)}", showcase, {"confirmation_states": states},
