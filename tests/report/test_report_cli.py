@@ -194,3 +194,41 @@ def test_rupture_heights_from_the_file_match_the_episode_lengths(results_file):
     # every rupture is at the end of its episode: z = 0.1 * steps
     z = np.sort(both.early_ruptures[:, 2])
     assert z.tolist() == pytest.approx(sorted(0.1 * s for s in [12, 25, 20, 5, 8, 21, 96, 100, 30]))
+
+
+# -- the agent's figure is chosen by its kind -------------------------------------------------------------
+
+
+def _results_with_kind(tmp_path, name, **fields):
+    """A results file of one variant `name` with value snapshots, its variant object updated with `fields`."""
+    runs = [run_record(0, [12, 25], 3), run_record(1, [20], 2, (-1, 0))]
+    document = {"schema": SCHEMA, "settings": {"runs": 2, "agent": name, "max_episodes": 6, "seed": 0},
+                "versions": {}, "variants": [{**variant(name, runs, snapshot_episodes=(1, 2)), **fields}]}
+    path_ = tmp_path / f"{name}.json"
+    path_.write_text(json.dumps(document))
+    return path_
+
+
+def test_a_variant_that_names_no_kind_is_drawn_as_the_q_agents(tmp_path, capsys):
+    results = _results_with_kind(tmp_path, "my-own-agent")  # a variant of no registered kind, as files were
+    code, out, err = run_in_process(capsys, "report", str(results), "--out", str(tmp_path / "figs"))
+    assert code == 0, err
+    assert (tmp_path / "figs" / job.FIGURE_NAMES["value_function"]).exists()
+
+
+def test_a_kind_without_a_figure_gives_a_note_and_the_other_figures(tmp_path, capsys):
+    results = _results_with_kind(tmp_path, "plan", agent_kind="planner")  # a kind this nanofab does not know
+    code, out, err = run_in_process(capsys, "report", str(results), "--out", str(tmp_path / "figs"))
+    assert code == 0, err
+    names = sorted(p.name for p in (tmp_path / "figs").iterdir())
+    assert names == sorted(v for k, v in job.FIGURE_NAMES.items() if k != "value_function")
+    assert "plan: the snapshots of its agent are not drawn: 'planner' is not a kind of agent this nanofab knows" \
+        in " ".join(out.split())
+    code, out, err = run_in_process(capsys, "report", str(results), "--out", str(tmp_path / "figs"), "--format", "json")
+    assert code == 0, err
+    assert json.loads(out)["notes"][0].startswith("plan: the snapshots of its agent are not drawn")
+
+
+def test_a_kind_that_is_not_a_name_is_refused_in_one_line(tmp_path, capsys):
+    results = _results_with_kind(tmp_path, "both", agent_kind=["q-network"])
+    _one_error_line(*run_in_process(capsys, "report", str(results)), "agent_kind must be the name of a kind")
