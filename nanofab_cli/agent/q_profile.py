@@ -23,6 +23,7 @@ import torch
 from nanofab_cli.agent import lattice, network
 from nanofab_cli.agent.config import AgentConfig
 from nanofab_cli.agent.interface import ArrayFile
+from nanofab_cli.agent.replay import COLUMNS
 from nanofab_cli.field_checks import SchemaError, found, integer, is_number, mapping, number
 
 WEIGHTS = ArrayFile("weights.pt")
@@ -78,9 +79,9 @@ def terminal_positions(experience: dict[str, np.ndarray]) -> tuple[np.ndarray, n
         return np.zeros((0, 3)), np.zeros((0, 3))
     inherited = int(experience["inherited"][0]) if "inherited" in experience else 0
     rows = data[0, inherited : int(size[0])]
-    terminal = rows[:, 8] > 0
-    s2 = rows[:, 5:8] * np.asarray(lattice.STEP_ANGSTROM)
-    return s2[terminal & (rows[:, 4] < 0)], s2[terminal & (rows[:, 4] > 0)]
+    terminal, reward = rows[:, COLUMNS.terminal] > 0, rows[:, COLUMNS.r]
+    s2 = rows[:, COLUMNS.s2] * np.asarray(lattice.STEP_ANGSTROM)
+    return s2[terminal & (reward < 0)], s2[terminal & (reward > 0)]
 
 
 class QNetworkArrays:
@@ -204,13 +205,13 @@ def _check_experience(experience: dict[str, np.ndarray]) -> None:
 
 def _check_transitions(data: np.ndarray) -> None:
     """Each row: s (3 lattice indices), a (an action), r (finite), s' (3 lattice indices), terminal (0 or 1)."""
-    indices = data[..., [0, 1, 2, 5, 6, 7]]
+    indices = np.concatenate([data[..., COLUMNS.s], data[..., COLUMNS.s2]], axis=-1)
     if (indices != np.round(indices)).any() or (np.abs(indices) > MAX_LATTICE_INDEX).any():
         raise SchemaError("data", f"positions must be whole lattice indices within ±{MAX_LATTICE_INDEX}")
-    actions = data[..., 3]
+    actions = data[..., COLUMNS.a]
     if (actions != np.round(actions)).any() or (actions < 0).any() or (actions >= lattice.N_ACTIONS).any():
         raise SchemaError("data", f"actions must be whole numbers from 0 to {lattice.N_ACTIONS - 1}")
-    if not np.isin(data[..., 8], (0.0, 1.0)).all():
+    if not np.isin(data[..., COLUMNS.terminal], (0.0, 1.0)).all():
         raise SchemaError("data", "terminal flags must be 0 or 1")
 
 

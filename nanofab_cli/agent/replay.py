@@ -12,7 +12,20 @@ import torch
 
 from nanofab_cli.agent import lattice
 
-_S, _A, _R, _S2, _TERMINAL = slice(0, 3), 3, 4, slice(5, 8), 8
+
+class Columns(NamedTuple):
+    """Where each part of a packed transition lies along its last dimension."""
+
+    s: slice
+    a: int
+    r: int
+    s2: slice
+    terminal: int
+
+
+COLUMNS = Columns(s=slice(0, 3), a=3, r=4, s2=slice(5, 8), terminal=8)
+"""The packed layout, for the readers of saved transitions (q_profile.py) as for the replay itself."""
+_S, _A, _R, _S2, _TERMINAL = COLUMNS
 _WIDTH = 9
 
 

@@ -1,7 +1,9 @@
-"""The state value V on the vertical plane of a trajectory, from saved network weights (paper Fig. 2C).
+"""The Q-agent's figure (kind q-network): the state value V on the vertical plane of a trajectory,
+from its snapshots, the saved network weights (paper Fig. 2C).
 
-The only part of the report that needs torch; it is imported when V is evaluated, so that tables
-and JSON do not load it.
+report/job.py draws it for a showcase whose agent's kind names it (kinds.AgentKind.figure). The only
+part of the report that needs torch; it is imported when V is evaluated, so that tables and JSON do
+not load it.
 """
 
 from __future__ import annotations
