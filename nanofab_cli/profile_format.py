@@ -23,7 +23,7 @@ from drivers import yamlfile
 from nanofab_cli import field_checks, profile_schema
 from nanofab_cli.agent import kinds
 from nanofab_cli.agent.interface import ArrayFile
-from nanofab_cli.profile_schema import SchemaError, SchemaVersionError  # noqa: F401  (the store imports them here)
+from nanofab_cli.profile_schema import SchemaError, SchemaVersionError
 
 
 class _ProfileDumper(yaml.SafeDumper):

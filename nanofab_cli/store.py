@@ -2,10 +2,10 @@
 
 A tip's memory lives in `<root>/tips/<TIP>/`. Every save writes a complete new *generation* folder
 (`gen-<seq>/`: meta.yaml, episodes.json and the files of the agent's kind, for the paper's Q-agent
-weights.pt and experience.npz; the tip's calibration is `calibration.yaml` beside them) and then switches the `CURRENT`
-pointer to it with one atomic rename, so a process killed at any moment (SIGKILL included) leaves
-the previous generation intact and current. The last few generations are kept: discarding an
-episode returns to the one before it, byte for byte. A save that fails (a full disk, a read-only
+weights.pt and experience.npz; the tip's calibration is `calibration.yaml` beside them) and then
+switches the `CURRENT` pointer to it with one atomic rename, so a process killed at any moment
+(SIGKILL included) leaves the previous generation intact and current. The last few generations are
+kept: discarding an episode returns to the one before it, byte for byte. A save that fails (a full disk, a read-only
 disk, an I/O error) removes what it had written and leaves the previous generation current.
 
 Loading never runs code from a profile: weights load with `weights_only=True`, arrays with
