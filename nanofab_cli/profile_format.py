@@ -45,11 +45,12 @@ def dump_yaml(document: dict[str, Any]) -> bytes:
 
 
 def schema_version_for(kind: str) -> int:
-    """The oldest schema that holds a profile of `kind`: 1 for the Q-agent's (which schema 1 implies), else 2.
+    """The schema a profile of `kind` is written in: always the newest, 2, which records the agent's kind.
 
-    So every nanofab, older ones included, reads the Q-agent's profiles as before, and refuses by the
-    version, in one line, a profile of a kind it cannot know."""
-    return 1 if kind == profile_schema.KIND_OF_SCHEMA_1 else 2
+    Schema 1 profiles (the Q-agent's, the shipped pretrained agent among them) are still read, as the
+    Q-agent's; an older nanofab refuses a schema 2 profile by its version, in one line, instead of
+    misreading its files."""
+    return 2
 
 
 def encode_generation(memory, saved: str) -> dict[str, bytes]:

@@ -13,9 +13,10 @@ with the free lengths the kind names (the number of transitions) the only ones t
 A profile holds one agent (runs = 1): a tip is one microscope.
 
 Schema 1 is the Q-agent's profile, and names no kind; schema 2 names its agent's kind
-(`agent_kind`), whose files follow. A profile is written in the oldest schema that holds it
-(profile_format.schema_version_for), so that every nanofab keeps reading the Q-agent's profiles and
-an older one refuses another kind's by its schema version, instead of misreading its files.
+(`agent_kind`), whose files follow. Every profile is written in schema 2, so that it says which
+kind of agent it holds (profile_format.schema_version_for); schema 1 profiles, the shipped pretrained
+agent's among them, are read as the Q-agent's, and an older nanofab refuses a schema 2 profile by
+its version instead of misreading its files.
 """
 
 from __future__ import annotations

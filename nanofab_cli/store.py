@@ -53,8 +53,8 @@ from nanofab_cli.profile_schema import SchemaError
 log = logging.getLogger(__name__)
 
 SCHEMA_VERSION = 1
-"""The calibration file's schema (calibration.yaml); a generation's is chosen by its agent's kind
-(profile_format.schema_version_for)."""
+"""The calibration file's schema (calibration.yaml); a generation's is profile_format.schema_version_for's
+(2, which names the agent's kind; schema 1 generations are read as the Q-agent's)."""
 KEEP_GENERATIONS = 3
 TIP_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,63}")
 """A tip name, matched whole (fullmatch): see check_tip_name."""

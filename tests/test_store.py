@@ -50,7 +50,7 @@ def test_profile_files_are_data_not_pickles(tmp_path):
     store = TipStore.for_tip(tmp_path, "D")
     folder = store.save(memory_with_experience())
     meta = yaml.safe_load((folder / "meta.yaml").read_text())
-    assert meta["schema_version"] == 1 and meta["tip"] == "D"
+    assert meta["schema_version"] == 2 and meta["tip"] == "D" and meta["agent_kind"] == "q-network"
     assert sorted(p.name for p in folder.iterdir()) == ["episodes.json", "experience.npz", "meta.yaml", "weights.pt"]
     torch.load(folder / "weights.pt", weights_only=True)
 

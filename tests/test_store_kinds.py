@@ -1,5 +1,5 @@
-"""Profiles of every agent kind: each kind's arrays round-trip through the store, schema 1 stays the Q-agent's,
-schema 2 names its kind, and a profile of a kind this nanofab does not know is refused in one line."""
+"""Profiles of every agent kind: each kind's arrays round-trip through the store, schema 2 names the kind of every
+profile, schema 1 is read as the Q-agent's, and a profile of a kind this nanofab does not know is refused in one line."""
 
 from __future__ import annotations
 
@@ -67,12 +67,26 @@ def test_a_kinds_state_survives_the_store_exactly(tmp_path, kind):
     assert same_state(state, loaded)
 
 
-def test_the_q_agents_profile_is_schema_1_and_names_no_kind(tmp_path):
+def test_every_profile_is_written_in_schema_2_and_names_its_kind_the_q_agents_included(tmp_path):
     store = TipStore.for_tip(tmp_path, "D")
     folder = store.save(TipMemory(tip="D", agent_state=trained(kinds.Q_NETWORK).state_dict()))
     meta = yaml.safe_load((folder / "meta.yaml").read_text())
-    assert meta["schema_version"] == 1 and "agent_kind" not in meta
-    assert profile_format.schema_version_for("q-network") == 1
+    assert meta["schema_version"] == 2 and meta["agent_kind"] == "q-network"
+
+
+def test_a_schema_1_profile_which_names_no_kind_is_read_as_the_q_agents(tmp_path):
+    shipped = load_pretrained()  # profiles/pretrained/ was written in schema 1
+    assert shipped.agent_kind == "q-network"
+    store = TipStore.for_tip(tmp_path, "D")
+    state = trained(kinds.Q_NETWORK).state_dict()
+    folder = store.save(TipMemory(tip="D", agent_state=state))
+    meta_path = folder / "meta.yaml"
+    meta = yaml.safe_load(meta_path.read_text())
+    del meta["agent_kind"]
+    meta_path.write_text(yaml.safe_dump({**meta, "schema_version": 1}))
+    loaded = store.load()
+    assert loaded.agent_kind == "q-network"
+    assert torch.equal(loaded.agent_state["params"], state["params"])
 
 
 def test_another_kinds_profile_is_schema_2_and_names_its_kind(tmp_path, monkeypatch):
@@ -105,17 +119,18 @@ def test_schema_2_needs_the_kind_and_schema_1_has_none(tmp_path):
     folder = store.save(TipMemory(tip="D", agent_state=trained(kinds.Q_NETWORK).state_dict()))
     meta_path = folder / "meta.yaml"
     meta = yaml.safe_load(meta_path.read_text())
-    meta_path.write_text(yaml.safe_dump({**meta, "agent_kind": "q-network"}))
+    meta_path.write_text(yaml.safe_dump({**meta, "schema_version": 1}))
     with pytest.raises(ProfileError, match="meta.yaml: agent_kind: not a field of a profile's metadata"):
         store.load()
-    meta_path.write_text(yaml.safe_dump({**meta, "schema_version": 2}))
+    without_kind = {k: v for k, v in meta.items() if k != "agent_kind"}
+    meta_path.write_text(yaml.safe_dump(without_kind))
     with pytest.raises(ProfileError, match="meta.yaml: agent_kind: missing"):
         store.load()
-    meta_path.write_text(yaml.safe_dump({**meta, "schema_version": 2, "agent_kind": 7}))
+    meta_path.write_text(yaml.safe_dump({**meta, "agent_kind": 7}))
     with pytest.raises(ProfileError, match="meta.yaml: agent_kind: must be text, found 7"):
         store.load()
-    meta_path.write_text(yaml.safe_dump({**meta, "schema_version": 2, "agent_kind": "q-network"}))
-    assert store.load().agent_kind == "q-network"  # a schema 2 profile of the Q-agent reads as schema 1's
+    meta_path.write_text(yaml.safe_dump(meta))
+    assert store.load().agent_kind == "q-network"
 
 
 def test_a_kinds_damaged_or_missing_array_file_is_named(tmp_path, monkeypatch):
