@@ -15,12 +15,9 @@ from __future__ import annotations
 
 import torch
 
+from drivers.task import RUPTURE_REWARD, STEP_REWARD, SUCCESS_REWARD  # the task's rewards, also as dyna.*
 from nanofab_cli.agent import lattice
 from nanofab_cli.agent.replay import PACKED_TO_ANGSTROM, KnownPositions, pack
-
-STEP_REWARD = 0.01
-SUCCESS_REWARD = 1.0
-RUPTURE_REWARD = -1.0
 
 
 def model_samples(

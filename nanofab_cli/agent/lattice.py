@@ -1,20 +1,20 @@
-"""Tip positions as integer lattice indices, so that "the same position" is exact.
+"""Tip positions as integer lattice indices, so that "the same position" is exact: the task's lattice as torch tensors.
 
-The five actions move z by +0.1 Å, combined with no lateral move or a lateral move of ±0.3 Å in x or
-y (paper Fig. 1A). A lattice index (i, j, k) is the position (0.3 i, 0.3 j, 0.1 k) Å.
+The lattice and the five actions are the task's (`drivers/task.py`, paper Fig. 1A): a lattice index
+(i, j, k) is the position (0.3 i, 0.3 j, 0.1 k) Å, and every action moves z by +0.1 Å, with no lateral
+move or one of ±0.3 Å in x or y. Here they become the tensors the agent computes with, and run-tagged keys.
 """
 
 from __future__ import annotations
 
 import torch
 
-LATERAL_STEP_ANGSTROM = 0.3
-Z_STEP_ANGSTROM = 0.1
-STEP_ANGSTROM = (LATERAL_STEP_ANGSTROM, LATERAL_STEP_ANGSTROM, Z_STEP_ANGSTROM)
+from drivers import task
 
-ACTION_NAMES = ("up", "up+x", "up-x", "up+y", "up-y")
-ACTION_STEPS = torch.tensor([[0, 0, 1], [1, 0, 1], [-1, 0, 1], [0, 1, 1], [0, -1, 1]], dtype=torch.long)
-N_ACTIONS = len(ACTION_NAMES)
+# The task's constants, under the names the agent's modules use (`lattice.N_ACTIONS`, ...).
+from drivers.task import ACTION_NAMES, LATERAL_STEP_ANGSTROM, N_ACTIONS, STEP_ANGSTROM, Z_STEP_ANGSTROM
+
+ACTION_STEPS = torch.tensor(task.ACTION_STEPS, dtype=torch.long)
 
 # The environment model's random walk: the five lateral choices with z either up or down.
 _LATERAL = torch.tensor([[0, 0], [1, 0], [-1, 0], [0, 1], [0, -1]], dtype=torch.long)

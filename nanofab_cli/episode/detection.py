@@ -9,11 +9,13 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass
-from enum import Enum
 from typing import Any
 
+from drivers.task import SUCCESS_HEIGHT_ANGSTROM, StepOutcome  # the task's outcomes, also as detection.StepOutcome
+
 DEFAULT_RUPTURE_FACTOR = 10.0
-DEFAULT_SUCCESS_HEIGHT_ANGSTROM = 14.0
+DEFAULT_SUCCESS_HEIGHT_ANGSTROM = SUCCESS_HEIGHT_ANGSTROM
+"""The task's success height; `calibrate` may set a tip's own."""
 
 RUPTURE_FACTOR_RANGE = (2.0, 1000.0)
 """A drop factor, so above 1; and within these bounds. Below 2 a drop is within a few standard deviations of
@@ -95,12 +97,6 @@ def _check(name: str, value: Any, low: float, high: float, meaning: str, low_ope
     if value < low or value > high or (low_open and value == low):
         interval = f"{'(' if low_open else '['}{low:g}, {high:g}]"
         raise ValueError(f"{name}: must lie in {interval} ({meaning}), found {value:g}")
-
-
-class StepOutcome(str, Enum):
-    CONTINUE = "continue"
-    RUPTURE = "rupture"
-    SUCCESS = "success"
 
 
 def classify_step(current_before_amps: float, current_after_amps: float, z_angstrom: float, calibration: Calibration) -> StepOutcome:

@@ -29,8 +29,8 @@ import torch
 
 from drivers.factory import Microscope
 from drivers.signals import Stopped, deferred, describe
+from drivers.task import RUPTURE_REWARD, STEP_REWARD, SUCCESS_REWARD
 from nanofab_cli.agent import Agent, lattice
-from nanofab_cli.agent.dyna import RUPTURE_REWARD, STEP_REWARD, SUCCESS_REWARD
 from nanofab_cli.episode.detection import Calibration, StepOutcome, classify_step
 from nanofab_cli.episode.states import TERMINAL, State, check_transition
 from nanofab_cli.store import TipMemory, TipStore, now_iso

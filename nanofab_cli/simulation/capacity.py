@@ -15,9 +15,9 @@ import os
 from dataclasses import dataclass
 from pathlib import Path
 
+from drivers.task import SUCCESS_Z_INDEX
 from nanofab_cli.agent import AgentConfig, variant_config
 from nanofab_cli.agent.network import N_PARAMS
-from nanofab_cli.simulation.environment import SUCCESS_Z_INDEX
 
 FLOAT_BYTES = 4
 TRANSITION_BYTES = 10 * FLOAT_BYTES

@@ -7,11 +7,8 @@ from typing import NamedTuple
 import torch
 
 from drivers.simulated.corridor import Corridor
+from drivers.task import RUPTURE_REWARD, STEP_REWARD, SUCCESS_REWARD, SUCCESS_Z_INDEX
 from nanofab_cli.agent import lattice
-from nanofab_cli.agent.dyna import RUPTURE_REWARD, STEP_REWARD, SUCCESS_REWARD
-
-SUCCESS_HEIGHT_ANGSTROM = 14.0
-SUCCESS_Z_INDEX = round(SUCCESS_HEIGHT_ANGSTROM / lattice.Z_STEP_ANGSTROM)
 
 
 class Step(NamedTuple):
