@@ -251,7 +251,10 @@ class Corridor:
         r = np.linalg.norm(p, axis=1)
         near = r <= PLANE_RADIUS_ANGSTROM
         holds = np.empty(len(p), dtype=bool)
-        holds[near] = p[near] @ self.plane_normal <= self.plane_offset
+        # n·p written out, not as a matrix product: BLAS may round a row's product differently with other
+        # rows beside it, and whether one run's bond holds must not depend on the other runs of its batch.
+        q, n = p[near], self.plane_normal
+        holds[near] = (q[:, 0] * n[0] + q[:, 1] * n[1]) + q[:, 2] * n[2] <= self.plane_offset
         far = ~near
         if far.any():
             holds[far] = distance_to_polyline(p[far], self.polyline) <= self.allowed_distance(r[far])

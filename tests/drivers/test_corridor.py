@@ -198,3 +198,15 @@ def test_a_damaged_trajectory_file_is_a_trajectory_error_or_a_corridor(tmp_path_
             assert str(path) in str(exc) or "trajectory" in str(exc)
             return
         corridor.bond_holds(np.array([[0.0, 0.0, 0.5], [-2.0, -2.0, 3.0], [5.0, 5.0, 20.0]]))
+
+
+def test_a_positions_answer_does_not_depend_on_the_positions_asked_with_it():
+    rng = np.random.default_rng(3)
+    corridor = Corridor.builtin()
+    positions = rng.normal(scale=2.0, size=(400, 3))  # most within 3 Å: the lower plane decides
+    together = corridor.bond_holds(positions)
+    alone = np.array([corridor.bond_holds(p[None])[0] for p in positions])
+    assert np.array_equal(together, alone)
+    near = np.linalg.norm(positions, axis=1) <= 3.0
+    side = positions[near] @ corridor.plane_normal - corridor.plane_offset
+    assert 0 < (side <= 0).sum() < near.sum()  # both sides of the plane are asked
