@@ -30,6 +30,7 @@ def one_experiment(job: tuple[str, str, int]) -> tuple[str, str, int, int | None
 
     from drivers.factory import SimulatedStation, open_microscope
     from drivers.simulated.corridor import builtin_trajectory, rotate_about_z
+    from drivers.simulated.tip import SimulatedTip
     from nanofab_cli.episode.detection import Calibration
     from nanofab_cli.episode.engine import Interrupts, LiftEngine, new_experiment
     from nanofab_cli.episode.session import starting_memory
@@ -43,7 +44,7 @@ def one_experiment(job: tuple[str, str, int]) -> tuple[str, str, int, int | None
         store = TipStore.for_tip(Path(root), "bench")
         memory = starting_memory("bench", origin, seed)
         new_experiment(memory)
-        station = SimulatedStation(trajectory=trajectory, tip_strength=strength, seed=1000 + seed)
+        station = SimulatedStation(tip=SimulatedTip(trajectory, strength), seed=1000 + seed)
         with open_microscope(station) as microscope:
             engine = LiftEngine(microscope, store, memory, Calibration(), operator=None, interrupts=Interrupts())
             summary = engine.run()

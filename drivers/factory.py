@@ -8,8 +8,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
 
-import numpy as np
-
 from drivers.audit import AuditLog
 from drivers.composite_source import CompositeSource
 from drivers.current_readout import CurrentReadout
@@ -19,8 +17,8 @@ from drivers.keysight_dmm import KeysightDmm
 from drivers.protocols import JunctionReadout, Positioner, VoltageSource
 from drivers.safety import Axis, ChannelLimits, OffsetEnvelope, PiezoPositioner
 from drivers.scpi_generic import GenericDmm, GenericSource
-from drivers.simulated.corridor import Corridor, builtin_trajectory
 from drivers.simulated.junction import SimulatedJunction, SimulatedReadout, SimulatedSource
+from drivers.simulated.tip import SimulatedTip
 from drivers.sr570 import SERIAL_SETTINGS, SR570
 from drivers.station import InstrumentConfig, SR570Config, StationConfig
 from drivers.transport import DryRunTransport, SerialTransport, VisaTransport, check_identity, resource_manager
@@ -39,10 +37,9 @@ SIMULATED_LIMITS = {
 
 @dataclass(frozen=True)
 class SimulatedStation:
-    """A simulated microscope: the corridor it ruptures by, and its seed."""
+    """A simulated microscope: the tip it lifts with (whose corridor it ruptures by), and its seed."""
 
-    trajectory: np.ndarray | None = None
-    tip_strength: float = 1.0
+    tip: SimulatedTip = SimulatedTip()
     seed: int = 0
     sleep: Callable[[float], None] = field(default=lambda seconds: None, compare=False)
 
@@ -81,17 +78,14 @@ class Microscope:
 
 def open_simulated(station: SimulatedStation) -> Microscope:
     """The simulated microscope, through the same envelope and positioner as real instruments."""
-    points = builtin_trajectory() if station.trajectory is None else station.trajectory
-    corridor = Corridor(points, station.tip_strength)
-    junction = SimulatedJunction(corridor, seed=station.seed)
+    junction = SimulatedJunction(station.tip, seed=station.seed)
     source = SimulatedSource(junction, SIMULATED_ANGSTROM_PER_VOLT)
     envelope = OffsetEnvelope(source, SIMULATED_LIMITS, sleep=station.sleep)
     axes = {a: Axis(a, SIMULATED_ANGSTROM_PER_VOLT[a]) for a in ("x", "y", "z")}
-    where = "built-in corridor" if station.trajectory is None else "corridor of the given trajectory"
     return Microscope(
         positioner=PiezoPositioner(envelope, axes),
         readout=SimulatedReadout(junction),
-        description=f"simulated microscope ({where}, tip strength {station.tip_strength:g}, seed {station.seed})",
+        description=f"simulated microscope ({station.tip.describe()}, seed {station.seed})",
         simulated=True,
         sources=[source],
     )

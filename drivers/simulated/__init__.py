@@ -1,1 +1,1 @@
-"""Simulated instruments: the synthetic junction shared by `simulate` and the simulated microscope."""
+"""Simulated instruments: the tip and its corridor (shared by `simulate` and the simulated microscope), the junction."""

@@ -11,8 +11,8 @@ The tip-molecule bond holds at a tip position p (Å, relative to the bonding ori
 with r = |p| and d the distance from p to the reference polyline. The two narrow bands give the two
 heights of raised rupture probability seen in the experiment (paper Fig. 1C and 2B).
 
-The criterion is used by the `simulate` job and by the simulated microscope alike, so it lives here
-and depends on numpy only.
+A simulated tip (`tip.py`) builds its corridor from its trajectory and strength; the `simulate` job and
+the simulated microscope alike ask it. numpy only.
 """
 
 from __future__ import annotations

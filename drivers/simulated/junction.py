@@ -3,8 +3,9 @@
 It reports a current, never a verdict. While the bond holds, the current falls smoothly with z
 (exponential decay from about 1 nA at the origin at 10 mV bias) with about 10 % multiplicative noise;
 after a rupture it is 100 times lower. The molecule drops back into the layer on rupture, and the
-bond re-forms when the tip is back at the origin. Rupture is decided by the shared corridor criterion
-at every position the tip is moved through.
+bond re-forms when the tip is back at the origin. At every position the tip is moved through, the
+tip's corridor (`drivers/simulated/tip.py`, the same as the batched simulator's) decides whether the
+bond holds, and the task (`drivers/task.py`) whether the molecule is lifted out of the layer.
 """
 
 from __future__ import annotations
@@ -14,8 +15,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from drivers import task
 from drivers.protocols import Position
-from drivers.simulated.corridor import Corridor
+from drivers.simulated.tip import SimulatedTip, TipBatch
 
 BONDING_RADIUS_ANGSTROM = 0.05
 
@@ -32,8 +34,8 @@ class JunctionModel:
 class SimulatedJunction:
     """The molecule's state and the current it lets through, given where the tip is."""
 
-    def __init__(self, corridor: Corridor, seed: int = 0, model: JunctionModel = JunctionModel()):
-        self.corridor = corridor
+    def __init__(self, tip: SimulatedTip = SimulatedTip(), seed: int = 0, model: JunctionModel = JunctionModel()):
+        self.tips = TipBatch.of(tip, 1)  # one microscope is a batch of one run
         self.model = model
         self.rng = np.random.default_rng(seed)
         self.bonded = True
@@ -46,9 +48,11 @@ class SimulatedJunction:
         if math.dist(position, (0.0, 0.0, 0.0)) <= BONDING_RADIUS_ANGSTROM:
             self.bonded, self.lifted = True, False
         elif self.bonded and not self.lifted:
-            if not bool(self.corridor.bond_holds(np.asarray(position, dtype=float)[None])[0]):
+            holds = bool(self.tips.bond_holds(np.asarray(position, dtype=float)[None])[0])
+            outcome = task.step_outcome(holds, position[2])
+            if outcome is task.StepOutcome.RUPTURE:
                 self.bonded = False
-            elif position[2] >= 14.0:
+            elif outcome is task.StepOutcome.SUCCESS:
                 self.lifted = True  # out of the layer: the molecule hangs on the tip from now on
 
     def current(self) -> float:

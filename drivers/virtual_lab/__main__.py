@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 
 from drivers.errors import StationError
+from drivers.simulated.tip import SimulatedTip
 from drivers.station import load_station
 from drivers.virtual_lab.lab import serve
 
@@ -32,7 +33,8 @@ def main(argv: list[str] | None = None) -> int:
         print(exc, file=sys.stderr)
         return 2
     try:
-        serve(station, args.port, out=lambda line: print(line, flush=True), seed=args.seed, tip_strength=args.tip_strength)
+        serve(station, args.port, out=lambda line: print(line, flush=True), seed=args.seed,
+              tip=SimulatedTip(strength=args.tip_strength))
     except (OSError, ValueError) as exc:
         print(f"virtual lab: cannot start ({exc}); try another --port, or --port 0", file=sys.stderr)
         return 1

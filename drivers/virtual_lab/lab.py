@@ -15,12 +15,10 @@ import threading
 from dataclasses import dataclass
 from typing import Callable
 
-import numpy as np
-
 from drivers.keysight_b2900 import channels_of_model
 from drivers.keysight_dmm import OVERLOAD_VOLTS
-from drivers.simulated.corridor import Corridor, builtin_trajectory
 from drivers.simulated.junction import SimulatedJunction
+from drivers.simulated.tip import SimulatedTip
 from drivers.station import FixedGain, SR570Config, StationConfig
 from drivers.virtual_lab.instruments import B2900, SR570Amplifier, Truevolt
 from drivers.virtual_lab.scpi import DATA_OUT_OF_RANGE, ScpiInstrument
@@ -94,19 +92,20 @@ _DROP = object()
 
 
 class VirtualLab:
-    """The emulated instruments of `station`, one TCP server each on 127.0.0.1."""
+    """The emulated instruments of `station`, one TCP server each on 127.0.0.1, lifting with `tip`.
+
+    `seed` seeds the junction's noise; a `junction` given replaces the lab's own (tip and seed then unused).
+    """
 
     def __init__(
         self,
         station: StationConfig,
         seed: int = 0,
-        tip_strength: float = 1.0,
-        trajectory: np.ndarray | None = None,
+        tip: SimulatedTip = SimulatedTip(),
         junction: SimulatedJunction | None = None,
     ):
         self.base_station = station
-        points = builtin_trajectory() if trajectory is None else trajectory
-        self.junction = junction or SimulatedJunction(Corridor(points, tip_strength), seed=seed)
+        self.junction = junction or SimulatedJunction(tip, seed=seed)
         self._lock = threading.RLock()
         self.faults: list[Fault] = []
         self.received: list[tuple[str, str]] = []

@@ -12,7 +12,7 @@ from pathlib import Path
 from typing import Any, Callable
 
 from drivers.factory import SimulatedStation, open_microscope
-from drivers.simulated.corridor import load_trajectory
+from drivers.simulated.tip import SimulatedTip
 from nanofab_cli.agent import Agent, AgentConfig
 from nanofab_cli.episode.detection import Calibration
 from nanofab_cli.episode.engine import (
@@ -144,8 +144,7 @@ def station_for(request: LiftRequest):
         from drivers.station import load_station  # real instruments: see drivers/station.py
 
         return load_station(request.station)
-    trajectory = None if request.trajectory is None else load_trajectory(request.trajectory)
-    return SimulatedStation(trajectory=trajectory, tip_strength=request.tip_strength, seed=request.seed)
+    return SimulatedStation(tip=SimulatedTip.load(request.trajectory, request.tip_strength), seed=request.seed)
 
 
 class StepLog:

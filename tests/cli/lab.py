@@ -14,6 +14,7 @@ from typing import Any, Callable, Iterator
 
 import yaml
 
+from drivers.simulated.tip import SimulatedTip
 from drivers.station import load_station
 from drivers.virtual_lab import AMPLIFIER, VirtualLab
 
@@ -30,7 +31,7 @@ WIDE_TIP = 6.0
 @contextlib.contextmanager
 def running_lab(tip_strength: float = 1.0, seed: int = 0) -> Iterator[VirtualLab]:
     """The shipped virtual-lab station's instruments served on free ports of 127.0.0.1; stopped on exit."""
-    lab = VirtualLab(load_station(SHIPPED_STATION), seed=seed, tip_strength=tip_strength).start()
+    lab = VirtualLab(load_station(SHIPPED_STATION), seed=seed, tip=SimulatedTip(strength=tip_strength)).start()
     try:
         yield lab
     finally:

@@ -2,8 +2,8 @@ import numpy as np
 
 from drivers.factory import SimulatedStation, open_microscope
 from drivers.protocols import JunctionReadout, Positioner
-from drivers.simulated.corridor import Corridor
 from drivers.simulated.junction import SimulatedJunction
+from drivers.simulated.tip import SimulatedTip
 
 
 def readings(junction, n=400):
@@ -18,7 +18,7 @@ def test_the_simulated_microscope_satisfies_both_contracts():
 
 
 def test_bonded_current_falls_smoothly_with_z_with_about_ten_percent_noise():
-    junction = SimulatedJunction(Corridor.builtin(), seed=0)
+    junction = SimulatedJunction(SimulatedTip(), seed=0)
     at_origin = readings(junction)
     assert 0.5e-9 < np.median(at_origin) < 2e-9  # nA at the origin
     assert 0.07 < np.std(np.log(at_origin)) < 0.13
@@ -29,7 +29,7 @@ def test_bonded_current_falls_smoothly_with_z_with_about_ten_percent_noise():
 
 
 def test_after_a_rupture_the_current_is_at_least_30_times_lower_and_the_bond_reforms_at_the_origin():
-    junction = SimulatedJunction(Corridor.builtin(), seed=1)
+    junction = SimulatedJunction(SimulatedTip(), seed=1)
     junction.tip_moved((0.0, 0.0, 2.0))
     before = np.median(readings(junction))
     junction.tip_moved((0.0, 0.0, 2.3))  # straight up ruptures near 2.1 Å
@@ -43,8 +43,8 @@ def test_after_a_rupture_the_current_is_at_least_30_times_lower_and_the_bond_ref
 
 
 def test_the_same_seed_gives_the_same_readings():
-    a = SimulatedJunction(Corridor.builtin(), seed=5)
-    b = SimulatedJunction(Corridor.builtin(), seed=5)
+    a = SimulatedJunction(SimulatedTip(), seed=5)
+    b = SimulatedJunction(SimulatedTip(), seed=5)
     assert np.array_equal(readings(a, 50), readings(b, 50))
 
 

@@ -70,7 +70,7 @@ def test_the_success_height_is_the_z_index_and_the_calibrations_default():
 
 
 def test_the_task_needs_no_torch():
-    code = "import sys, drivers.task; print('torch' in sys.modules)"
+    code = "import sys, drivers.task, drivers.simulated.tip; print('torch' in sys.modules)"
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert result.returncode == 0, result.stderr
     assert result.stdout.strip() == "False"

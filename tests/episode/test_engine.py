@@ -7,6 +7,7 @@ import pytest
 import torch
 
 from drivers.factory import SimulatedStation, open_microscope
+from drivers.simulated.tip import SimulatedTip
 from nanofab_cli.episode.detection import Calibration
 from nanofab_cli.episode.engine import Interrupts, LiftEngine, new_experiment
 from nanofab_cli.episode.session import starting_memory
@@ -30,7 +31,7 @@ def make_engine(tmp_path, operator, interrupts=None, tip_strength=EASY, seed=0, 
     memory = starting_memory("T", "fresh", seed)
     new_experiment(memory)
     store.save(memory)
-    microscope = open_microscope(SimulatedStation(tip_strength=tip_strength, seed=seed))
+    microscope = open_microscope(SimulatedStation(tip=SimulatedTip(strength=tip_strength), seed=seed))
     engine = LiftEngine(microscope, store, memory, Calibration(), operator, interrupts or Interrupts(),
                         max_episodes=max_episodes, observers=list(observers))
     return engine, store, microscope
