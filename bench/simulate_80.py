@@ -18,7 +18,7 @@ import time
 
 import torch
 
-from drivers.simulated.corridor import Corridor
+from drivers.simulated.tip import SimulatedTip
 from nanofab_cli.agent import Agent, AgentConfig, lattice
 from nanofab_cli.simulation import job
 from nanofab_cli.simulation.results import episode_statistics
@@ -64,7 +64,7 @@ def main() -> None:
     if not args.skip_simulation:
         settings = job.SimulateSettings(runs=args.runs, seed=args.seed, shards=args.shards)
         started = time.perf_counter()
-        outcome = job.run(settings, Corridor.builtin())
+        outcome = job.run(settings, SimulatedTip())
         wall = time.perf_counter() - started
         children = resource.getrusage(resource.RUSAGE_CHILDREN)
         cpu = time.process_time() + children.ru_utime + children.ru_stime

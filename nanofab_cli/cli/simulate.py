@@ -41,7 +41,7 @@ def simulate(runs, agent, trajectory, tip_strength, max_episodes, seed, shards, 
     try:
         settings = job.SimulateSettings(runs, agent, trajectory, tip_strength, max_episodes, seed, shards,
                                         bounded_target=not paper_target)
-        corridor = job.build_corridor(settings)
+        tip = job.simulated_tip(settings)
         if out is not None:
             job.check_writable(out)
         if save_agent is not None and len(settings.variants) != 1:
@@ -55,7 +55,7 @@ def simulate(runs, agent, trajectory, tip_strength, max_episodes, seed, shards, 
     say(f"simulate: {runs} run(s) of {agent}, corridor around the {source}, tip strength {tip_strength:g}, seed {seed}")
     try:
         with SimulationProgress(settings.variants, runs) as on_progress:
-            outcome = job.run(settings, corridor, on_progress, save_agent_to=save_agent)
+            outcome = job.run(settings, tip, on_progress, save_agent_to=save_agent)
     except Stopped as stop:  # any stop signal: the workers are stopped, nothing is written
         fail(f"aborted: {stop}; nothing was written", code=130)
     console.print(variant_table(outcome.table_rows(), title=f"Episodes to success, {runs} runs (Fig. 2D)"))

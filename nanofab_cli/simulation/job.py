@@ -12,7 +12,7 @@ from pathlib import Path
 from typing import Any, Callable, Iterator
 
 from drivers.signals import Stopped, stop_signals
-from drivers.simulated.corridor import Corridor, builtin_trajectory, load_trajectory
+from drivers.simulated.tip import SimulatedTip, TipBatch
 from nanofab_cli.agent import VARIANTS, AgentConfig
 from nanofab_cli.files import nearest_existing, write_test_problem
 from nanofab_cli.simulation import capacity
@@ -80,10 +80,9 @@ class SimulateSettings:
         return d
 
 
-def build_corridor(settings: SimulateSettings) -> Corridor:
-    """The corridor of the built-in trajectory, or of the user's recorded one."""
-    points = builtin_trajectory() if settings.trajectory is None else load_trajectory(settings.trajectory)
-    return Corridor(points, settings.tip_strength)
+def simulated_tip(settings: SimulateSettings) -> SimulatedTip:
+    """The tip the settings describe: the built-in trajectory's corridor, or the user's recorded one, and its strength."""
+    return SimulatedTip.load(settings.trajectory, settings.tip_strength)
 
 
 def check_writable(path: Path) -> None:
@@ -157,7 +156,7 @@ def shards_of(settings: SimulateSettings) -> list[Shard]:
     return [Shard(v, i, count) for v in settings.variants for i in range(count)]
 
 
-def _run_shard(shard: Shard, settings: SimulateSettings, corridor: Corridor, on_progress=None, on_success=None
+def _run_shard(shard: Shard, settings: SimulateSettings, tip: SimulatedTip, on_progress=None, on_success=None
                ) -> VariantResult:
     """One shard, single-threaded; its records carry the global run numbers."""
     import torch
@@ -167,7 +166,7 @@ def _run_shard(shard: Shard, settings: SimulateSettings, corridor: Corridor, on_
     try:
         run_ids = shard.run_ids(settings.runs)
         success = None if on_success is None else (lambda row, agent: on_success(run_ids[row], agent))
-        result = simulate_variant(shard.variant, len(run_ids), corridor, settings.max_episodes,
+        result = simulate_variant(shard.variant, TipBatch.of(tip, len(run_ids)), settings.max_episodes,
                                   shard.seed(settings.seed), base_config=AgentConfig(bounded_target=settings.bounded_target),
                                   on_progress=on_progress, on_success=success)
     finally:
@@ -235,8 +234,8 @@ def _exit_when_orphaned(parent_pid: int) -> None:
     os._exit(1)  # no cleanup: nobody is left to take the results
 
 
-def _shard_in_worker(shard: Shard, settings: SimulateSettings, corridor: Corridor) -> VariantResult:
-    return _run_shard(shard, settings, corridor, on_progress=lambda p: _UPDATES.put((shard.index, p)))
+def _shard_in_worker(shard: Shard, settings: SimulateSettings, tip: SimulatedTip) -> VariantResult:
+    return _run_shard(shard, settings, tip, on_progress=lambda p: _UPDATES.put((shard.index, p)))
 
 
 class _ProgressOfShards:
@@ -286,7 +285,7 @@ class _StopOnSignal:
             raise Stopped(self.received[0])
 
 
-def _run_shards_in_parallel(shards: list[Shard], settings: SimulateSettings, corridor: Corridor,
+def _run_shards_in_parallel(shards: list[Shard], settings: SimulateSettings, tip: SimulatedTip,
                             progress: _ProgressOfShards, workers: int, stop: _StopOnSignal) -> list[VariantResult]:
     """The shards on `workers` processes; a stop signal stops them all at once, and nothing is written."""
     import multiprocessing
@@ -306,7 +305,7 @@ def _run_shards_in_parallel(shards: list[Shard], settings: SimulateSettings, cor
         pool = context.Pool(workers, initializer=_start_worker, initargs=(updates, os.getpid()))
     try:
         stop.raise_held()
-        pending = [pool.apply_async(_shard_in_worker, (shard, settings, corridor)) for shard in shards]
+        pending = [pool.apply_async(_shard_in_worker, (shard, settings, tip)) for shard in shards]
         while not all(result.ready() for result in pending):
             report_progress()
             time.sleep(0.2)
@@ -331,7 +330,7 @@ def _merge(variant: str, parts: list[VariantResult]) -> VariantResult:
 
 def run(
     settings: SimulateSettings,
-    corridor: Corridor,
+    tip: SimulatedTip,
     on_progress: Callable[[Progress], None] | None = None,
     save_agent_to: Path | None = None,
 ) -> SimulationOutcome:
@@ -354,10 +353,10 @@ def run(
     stop = _StopOnSignal()
     with stop_signals(stop):
         if workers > 1 and keeper is None:
-            parts = _run_shards_in_parallel(shards, settings, corridor, progress, workers, stop)
+            parts = _run_shards_in_parallel(shards, settings, tip, progress, workers, stop)
         else:
             parts = [
-                _run_shard(shard, settings, corridor, on_progress=lambda p, i=shard.index: progress(i, p),
+                _run_shard(shard, settings, tip, on_progress=lambda p, i=shard.index: progress(i, p),
                            on_success=keeper)
                 for shard in shards
             ]

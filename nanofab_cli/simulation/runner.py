@@ -1,17 +1,22 @@
-"""Run many independent agents against the synthetic task, all as one batched computation."""
+"""Run many independent agents against the synthetic task, all as one batched computation.
+
+The runner drives the batched lifting environment (`simulation/environment.py`) with one agent per run,
+episode after episode: the episode loop (act, step, observe) is `run_episode`; around it the runner keeps
+its bookkeeping (each run's record, the showcase run, progress) and trains the agents between episodes.
+"""
 
 from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
-from typing import Callable
+from typing import Callable, NamedTuple
 
 import numpy as np
 import torch
 
-from drivers.simulated.corridor import Corridor
+from drivers.simulated.tip import TipBatch
 from nanofab_cli.agent import Agent, AgentConfig, lattice, variant_config
-from nanofab_cli.simulation.environment import LiftingTask
+from nanofab_cli.simulation.environment import LiftingEnvironment
 
 # Value-function snapshots of the showcase run (for the report's Fig. 2C) after these episodes.
 SNAPSHOT_EPISODES = (1, 2, 5, 10, 20, 40)
@@ -55,65 +60,89 @@ class Progress:
     runs: int
 
 
+class Episode(NamedTuple):
+    """One episode of every run in the batch, (rows, ...) each."""
+
+    trajectory: torch.Tensor
+    """Lattice positions (rows, steps + 1, 3), from the origin; a run that finished early repeats its end."""
+    lengths: torch.Tensor
+    """Steps each run took; its last position, trajectory[row, lengths[row]], is where its episode ended."""
+    rupture: torch.Tensor
+    success: torch.Tensor
+
+
 def _angstrom(index: torch.Tensor) -> list:
     return np.round(lattice.to_angstrom(index).double().numpy(), 4).tolist()
 
 
+def run_episode(environment: LiftingEnvironment, agent: Agent) -> Episode:
+    """One episode of every run: the agents act, the environment steps, the agents observe, until all have ended."""
+    position = environment.reset()
+    path = [position]
+    rupture = torch.zeros(environment.runs, dtype=torch.bool)
+    success = torch.zeros(environment.runs, dtype=torch.bool)
+    while bool(environment.in_episode.any()):
+        action = agent.act(position)
+        step = environment.step(action)
+        agent.observe(position, action, step.reward, step.position, step.terminal, step.moved)
+        rupture |= step.rupture
+        success |= step.success
+        position = step.position
+        path.append(position)
+    trajectory = torch.stack(path, dim=1)
+    lengths = (trajectory[:, 1:] != trajectory[:, :-1]).any(dim=2).sum(dim=1)
+    return Episode(trajectory, lengths, rupture, success)
+
+
+def _record(episode_number: int, episode: Episode, run_ids: list[int], records: list[RunRecord],
+            showcase: Showcase) -> None:
+    """Each run's record of the episode: its length, where it ruptured or its successful path; the showcase's path."""
+    for row, run in enumerate(run_ids):
+        record = records[run]
+        length = int(episode.lengths[row])
+        path = episode.trajectory[row, : length + 1]
+        if bool(episode.rupture[row]):
+            record.ruptures.append(_angstrom(path[-1]))
+            record.rupture_episodes.append(episode_number)
+        record.episode_lengths.append(length)
+        if bool(episode.success[row]):
+            record.n = episode_number
+            record.success_trajectory = _angstrom(path)
+        if run == showcase.run:
+            showcase.trajectories.append(_angstrom(path))
+
+
 def simulate_variant(
     variant: str,
-    runs: int,
-    corridor: Corridor,
+    tips: TipBatch,
     max_episodes: int = 150,
     seed: int = 0,
     base_config: AgentConfig | None = None,
     on_progress: Callable[[Progress], None] | None = None,
     on_success: Callable[[int, Agent], None] | None = None,
 ) -> VariantResult:
-    """Advance `runs` agents of one variant together until each succeeds or reaches max_episodes.
+    """Advance one agent of a variant per run of `tips` together, until each succeeds or reaches max_episodes.
 
-    It computes on torch's current threads; `simulate` runs it on one (see `job.RUN_SHARDS`), so that
-    the results do not depend on how threaded kernels split their sums.
+    Run i lifts with tips.tips[i]; a run leaves the batch when it succeeds. It computes on torch's current
+    threads; `simulate` runs it on one (see `job.RUN_SHARDS`), so that the results do not depend on how
+    threaded kernels split their sums.
     """
     started = time.perf_counter()
     config = variant_config(variant, base_config)
+    runs = len(tips)
     agent = Agent(config, runs, seed=seed)
-    task = LiftingTask(corridor)
+    environment = LiftingEnvironment(tips)
     records = [RunRecord(run=i) for i in range(runs)]
     showcase = Showcase(run=0)
-    run_ids = torch.arange(runs)  # the run behind each row of the agent's batch
+    run_ids = torch.arange(runs)  # the run behind each row of the agent's batch and the environment's
     finished = 0
     for episode in range(1, max_episodes + 1):
         if len(run_ids) == 0:
             break
-        rows = len(run_ids)
-        position = torch.zeros(rows, 3, dtype=torch.long)
-        in_episode = torch.ones(rows, dtype=torch.bool)
-        path = [position]
-        success = torch.zeros(rows, dtype=torch.bool)
-        while bool(in_episode.any()):
-            action = agent.act(position)
-            step = task.step(position, action)
-            terminal = step.rupture | step.success
-            agent.observe(position, action, step.reward, step.position, terminal, in_episode)
-            for row in (in_episode & step.rupture).nonzero().squeeze(1).tolist():
-                record = records[int(run_ids[row])]
-                record.ruptures.append(_angstrom(step.position[row]))
-                record.rupture_episodes.append(episode)
-            success |= in_episode & step.success
-            position = torch.where(in_episode.unsqueeze(1), step.position, position)
-            path.append(position)
-            in_episode &= ~terminal
+        ended = run_episode(environment, agent)
         agent.end_episode()
-        trajectory = torch.stack(path, dim=1)  # (rows, steps + 1, 3); finished rows repeat their end
-        lengths = (trajectory[:, 1:] != trajectory[:, :-1]).any(dim=2).sum(dim=1)
-        for row, run in enumerate(run_ids.tolist()):
-            record = records[run]
-            record.episode_lengths.append(int(lengths[row]))
-            if bool(success[row]):
-                record.n = episode
-                record.success_trajectory = _angstrom(trajectory[row, : int(lengths[row]) + 1])
-            if run == showcase.run:
-                showcase.trajectories.append(_angstrom(trajectory[row, : int(lengths[row]) + 1]))
+        _record(episode, ended, run_ids.tolist(), records, showcase)
+        success = ended.success
         if on_success is not None:
             for row in success.nonzero().squeeze(1).tolist():
                 on_success(int(run_ids[row]), agent.subset(torch.tensor([row])))
@@ -127,7 +156,9 @@ def simulate_variant(
         if episode == max_episodes:
             break
         if not bool(keep.all()):
-            agent.select(keep.nonzero().squeeze(1))
+            rows = keep.nonzero().squeeze(1)
+            agent.select(rows)
+            environment.select(rows)
             run_ids = run_ids[keep]
         if len(run_ids) == 0:
             break

@@ -29,7 +29,7 @@ def documents():
     from nanofab_cli.simulation import job as simulation
 
     settings_ = simulation.SimulateSettings(runs=2, max_episodes=3, tip_strength=2.5, shards=1)
-    simulated = simulation.run(settings_, simulation.build_corridor(settings_)).document()
+    simulated = simulation.run(settings_, simulation.simulated_tip(settings_)).document()
     hand_made = {
         "schema": simulated["schema"],
         "settings": {"runs": 2, "agent": "both", "max_episodes": 6, "seed": 0},

@@ -9,7 +9,7 @@ import time
 import pytest
 import torch
 
-from drivers.simulated.corridor import Corridor
+from drivers.simulated.tip import SimulatedTip, TipBatch
 from nanofab_cli.agent import Agent, AgentConfig
 from nanofab_cli.simulation import job
 from nanofab_cli.simulation.pretrained import FirstSuccess
@@ -35,10 +35,10 @@ def test_every_run_is_in_exactly_one_shard():
 
 def test_results_do_not_depend_on_the_cores_that_computed_them(monkeypatch):
     settings = job.SimulateSettings(runs=4, seed=5, **QUICK)
-    corridor = job.build_corridor(settings)
-    parallel = job.run(settings, corridor)
+    tip = job.simulated_tip(settings)
+    parallel = job.run(settings, tip)
     monkeypatch.setattr(job.os, "cpu_count", lambda: 1)
-    sequential = job.run(settings, corridor)
+    sequential = job.run(settings, tip)
     assert records(parallel) == records(sequential)
     assert [r.run for r in parallel.results[0].runs] == [0, 1, 2, 3]
     assert parallel.results[0].showcase.run == 0
@@ -46,9 +46,9 @@ def test_results_do_not_depend_on_the_cores_that_computed_them(monkeypatch):
 
 def test_one_shard_is_the_plain_batched_run_with_the_users_seed():
     settings = job.SimulateSettings(runs=3, seed=2, shards=1, **QUICK)
-    corridor = job.build_corridor(settings)
-    direct = simulate_variant("both", 3, Corridor.builtin(2.5), max_episodes=5, seed=2)
-    assert records(job.run(settings, corridor))[0] == [(r.run, r.n, r.episode_lengths, r.ruptures) for r in direct.runs]
+    tip = job.simulated_tip(settings)
+    direct = simulate_variant("both", TipBatch.of(SimulatedTip(strength=2.5), 3), max_episodes=5, seed=2)
+    assert records(job.run(settings, tip))[0] == [(r.run, r.n, r.episode_lengths, r.ruptures) for r in direct.runs]
 
 
 def test_the_kept_pretrained_agent_is_the_earliest_success_whatever_order_shards_report_in():
@@ -76,7 +76,7 @@ def test_paper_target_setting_reaches_every_shards_agents(monkeypatch):
     monkeypatch.setattr(job.os, "cpu_count", lambda: 1)  # in this process, where the recorder is
     for bounded in (False, True):
         settings = job.SimulateSettings(runs=2, seed=3, shards=2, bounded_target=bounded, **QUICK)
-        outcome = job.run(settings, job.build_corridor(settings))
+        outcome = job.run(settings, job.simulated_tip(settings))
         assert outcome.settings.as_dict()["bounded_target"] is bounded
     assert seen == [False, False, True, True]
 
