@@ -1,24 +1,30 @@
-"""The `simulate` job: settings in, each agent variant's runs in shards (batched computations), results out."""
+"""The `simulate` job: settings in, each agent variant's runs as shard tasks handed to an executor, results out.
+
+The settings are checked where they enter (`SimulateSettings`); the tip they describe is built once
+(`simulated_tip`); the runs of every variant become shard tasks (`shard_tasks`, see `shards.py`), which
+an executor computes: the local process pool (`pool.py`), or this process, one after another, when a
+pretrained agent is to be kept (`shards.InProcess`). Their results are merged per variant.
+"""
 
 from __future__ import annotations
 
-import contextlib
 import math
 import os
 import stat
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Iterator
+from typing import Any, Callable
 
-from drivers.signals import Stopped, stop_signals
-from drivers.simulated.tip import SimulatedTip, TipBatch
-from nanofab_cli.agent import VARIANTS, AgentConfig
+from drivers.signals import stop_signals
+from drivers.simulated.tip import SimulatedTip
+from nanofab_cli.agent import VARIANTS
 from nanofab_cli.files import nearest_existing, write_test_problem
 from nanofab_cli.simulation import capacity
+from nanofab_cli.simulation.pool import LocalPool, StopOnSignal
 from nanofab_cli.simulation.results import episode_statistics, results_document, write_json_atomically
-from nanofab_cli.simulation.runner import Progress, VariantResult, simulate_variant
-
+from nanofab_cli.simulation.runner import Progress, VariantResult
+from nanofab_cli.simulation.shards import Executor, InProcess, Shard, ShardTask, merge
 
 MAX_RUNS_PER_SHARD = 2**15
 """The environment model tags each lattice key with its run's row in 15 bits (`agent.lattice.key`)."""
@@ -130,112 +136,17 @@ class SimulationOutcome:
         write_json_atomically(path, self.document())
 
 
-@dataclass(frozen=True)
-class Shard:
-    """Every `count`-th run of one variant, from run `index` on, with its own random stream."""
-
-    variant: str
-    index: int
-    count: int
-
-    def run_ids(self, runs: int) -> list[int]:
-        return list(range(self.index, runs, self.count))
-
-    def seed(self, seed: int) -> int:
-        """The shard's seed; one shard keeps the user's seed itself."""
-        if self.count == 1:
-            return seed
-        import numpy as np
-
-        state = np.random.SeedSequence([seed % 2**63, self.index, self.count]).generate_state(1, np.uint64)
-        return int(state[0] >> np.uint64(1))
-
-
 def shards_of(settings: SimulateSettings) -> list[Shard]:
+    """How the runs of every variant are split: `settings.shards` shards each (fewer if there are fewer runs)."""
     count = min(settings.shards, settings.runs)
     return [Shard(v, i, count) for v in settings.variants for i in range(count)]
 
 
-def _run_shard(shard: Shard, settings: SimulateSettings, tip: SimulatedTip, on_progress=None, on_success=None
-               ) -> VariantResult:
-    """One shard, single-threaded; its records carry the global run numbers."""
-    import torch
-
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    try:
-        run_ids = shard.run_ids(settings.runs)
-        success = None if on_success is None else (lambda row, agent: on_success(run_ids[row], agent))
-        result = simulate_variant(shard.variant, TipBatch.of(tip, len(run_ids)), settings.max_episodes,
-                                  shard.seed(settings.seed), base_config=AgentConfig(bounded_target=settings.bounded_target),
-                                  on_progress=on_progress, on_success=success)
-    finally:
-        torch.set_num_threads(threads)
-    for record in result.runs:
-        record.run = run_ids[record.run]
-    result.showcase.run = run_ids[result.showcase.run]
-    return result
-
-
-_UPDATES = None  # in a worker process: the queue its progress goes to
-
-ORPHAN_CHECK_INTERVAL_S = 0.5
-"""How often a worker looks whether its parent is still alive (where the kernel cannot tell it)."""
-_PR_SET_PDEATHSIG = 1  # <linux/prctl.h>
-
-
-def _start_worker(updates, parent_pid: int) -> None:
-    """A worker dies with its parent, leaves the terminal's stop signals to it, and reports to `updates`.
-
-    Ctrl-C, a closed terminal's SIGHUP and Ctrl-\\'s SIGQUIT reach the whole process group; the parent
-    handles them and stops the workers (with SIGTERM, which a worker therefore keeps).
-    """
-    import signal
-
-    global _UPDATES
-    for name in ("SIGINT", "SIGHUP", "SIGQUIT"):
-        if hasattr(signal, name):
-            signal.signal(getattr(signal, name), signal.SIG_IGN)
-    _die_with_parent(parent_pid)
-    _UPDATES = updates
-
-
-def _die_with_parent(parent_pid: int) -> None:
-    """End this worker as soon as the process that started it is gone, however it went (SIGKILL included).
-
-    On Linux the kernel sends SIGKILL when the parent dies (PR_SET_PDEATHSIG). Strictly, when the parent's
-    *thread* that started the worker ends: the pool's first workers are started by the thread that
-    creates the pool (here the one running the shards, which waits for all of them), replacements for a
-    worker that died by its maintenance thread, which runs until the pool is closed with no task left or
-    terminated; either way no worker is killed while it has work. Elsewhere, and should the parent die
-    before the request takes effect, a daemon thread notices that the worker was orphaned (its parent pid
-    changes when it is handed to init or a subreaper) and exits.
-    """
-    import ctypes
-    import signal
-    import sys
-    import threading
-
-    if sys.platform.startswith("linux"):
-        try:
-            libc = ctypes.CDLL(None, use_errno=True)
-            libc.prctl(ctypes.c_int(_PR_SET_PDEATHSIG), ctypes.c_ulong(signal.SIGKILL), ctypes.c_ulong(0),
-                       ctypes.c_ulong(0), ctypes.c_ulong(0))
-        except (OSError, AttributeError):  # no prctl to call: the thread below still works
-            pass
-    if os.getppid() != parent_pid:  # the parent died before the kernel was asked to watch it
-        os._exit(1)
-    threading.Thread(target=_exit_when_orphaned, args=(parent_pid,), name="exit-when-orphaned", daemon=True).start()
-
-
-def _exit_when_orphaned(parent_pid: int) -> None:
-    while os.getppid() == parent_pid:
-        time.sleep(ORPHAN_CHECK_INTERVAL_S)
-    os._exit(1)  # no cleanup: nobody is left to take the results
-
-
-def _shard_in_worker(shard: Shard, settings: SimulateSettings, tip: SimulatedTip) -> VariantResult:
-    return _run_shard(shard, settings, tip, on_progress=lambda p: _UPDATES.put((shard.index, p)))
+def shard_tasks(settings: SimulateSettings, tip: SimulatedTip) -> list[ShardTask]:
+    """The shards of the settings as tasks, for any executor, in the order of `shards_of`."""
+    return [ShardTask(shard.variant, tuple(shard.run_ids(settings.runs)), shard.seed(settings.seed),
+                      settings.max_episodes, settings.bounded_target, tip)
+            for shard in shards_of(settings)]
 
 
 class _ProgressOfShards:
@@ -243,89 +154,16 @@ class _ProgressOfShards:
 
     def __init__(self, on_progress: Callable[[Progress], None] | None, runs: int):
         self.on_progress, self.runs = on_progress, runs
-        self.latest: dict[tuple[str, int], Progress] = {}
+        self.latest: dict[int, Progress] = {}
 
-    def __call__(self, shard_index: int, p: Progress) -> None:
+    def __call__(self, number: int, p: Progress) -> None:
+        """The latest progress of task `number`."""
         if self.on_progress is None:
             return
-        self.latest[(p.variant, shard_index)] = p
-        mine = [q for (variant, _), q in self.latest.items() if variant == p.variant]
+        self.latest[number] = p
+        mine = [q for q in self.latest.values() if q.variant == p.variant]
         self.on_progress(Progress(p.variant, max(q.episode for q in mine), sum(q.finished for q in mine),
                                   sum(q.successes for q in mine), self.runs))
-
-
-class _StopOnSignal:
-    """The stop signals while the runs are computed: the first raises Stopped, unless held back for a moment.
-
-    Those that follow, while the workers are being stopped, are only noted.
-    """
-
-    def __init__(self):
-        self.received: list[int] = []
-        self._holding = False
-        self._raised = False
-
-    def __call__(self, signum: int) -> None:
-        self.received.append(signum)
-        if not self._holding:
-            self.raise_held()
-
-    @contextlib.contextmanager
-    def held(self) -> Iterator[None]:
-        """A signal in the block is raised by `raise_held`, not where it arrives."""
-        self._holding = True
-        try:
-            yield
-        finally:
-            self._holding = False
-
-    def raise_held(self) -> None:
-        if self.received and not self._raised:
-            self._raised = True
-            raise Stopped(self.received[0])
-
-
-def _run_shards_in_parallel(shards: list[Shard], settings: SimulateSettings, tip: SimulatedTip,
-                            progress: _ProgressOfShards, workers: int, stop: _StopOnSignal) -> list[VariantResult]:
-    """The shards on `workers` processes; a stop signal stops them all at once, and nothing is written."""
-    import multiprocessing
-    import queue as queue_module
-
-    context = multiprocessing.get_context("spawn")  # no fork of a process that may hold OpenMP threads
-    updates = context.Queue()
-
-    def report_progress() -> None:
-        while True:
-            try:
-                progress(*updates.get_nowait())
-            except queue_module.Empty:
-                return
-
-    with stop.held():  # a stop signal waits until the pool exists, so that the pool is stopped with it
-        pool = context.Pool(workers, initializer=_start_worker, initargs=(updates, os.getpid()))
-    try:
-        stop.raise_held()
-        pending = [pool.apply_async(_shard_in_worker, (shard, settings, tip)) for shard in shards]
-        while not all(result.ready() for result in pending):
-            report_progress()
-            time.sleep(0.2)
-        report_progress()
-        results = [result.get() for result in pending]
-    except BaseException:
-        pool.terminate()
-        raise
-    else:
-        pool.close()
-    finally:
-        pool.join()
-    return results
-
-
-def _merge(variant: str, parts: list[VariantResult]) -> VariantResult:
-    """The shards of one variant as one result: runs in order, the showcase of run 0."""
-    runs = sorted((record for part in parts for record in part.runs), key=lambda record: record.run)
-    showcase = next(part.showcase for part in parts if part.showcase.run == 0)
-    return VariantResult(variant, runs, showcase, max(part.wall_time_s for part in parts))
 
 
 def run(
@@ -347,21 +185,15 @@ def run(
     started = time.perf_counter()
     outcome = SimulationOutcome(settings)
     keeper = FirstSuccess() if save_agent_to is not None else None
-    shards = shards_of(settings)
+    tasks = shard_tasks(settings, tip)
     progress = _ProgressOfShards(on_progress, settings.runs)
-    workers = min(len(shards), os.cpu_count() or 1)
-    stop = _StopOnSignal()
+    workers = min(len(tasks), os.cpu_count() or 1)
+    stop = StopOnSignal()
+    executor: Executor = LocalPool(workers, stop) if workers > 1 and keeper is None else InProcess(on_success=keeper)
     with stop_signals(stop):
-        if workers > 1 and keeper is None:
-            parts = _run_shards_in_parallel(shards, settings, tip, progress, workers, stop)
-        else:
-            parts = [
-                _run_shard(shard, settings, tip, on_progress=lambda p, i=shard.index: progress(i, p),
-                           on_success=keeper)
-                for shard in shards
-            ]
+        parts = executor.run(tasks, progress)
     outcome.results = [
-        _merge(variant, [part for shard, part in zip(shards, parts) if shard.variant == variant])
+        merge(variant, [part for task, part in zip(tasks, parts) if task.variant == variant])
         for variant in settings.variants
     ]
     outcome.wall_time_s = time.perf_counter() - started

@@ -2,7 +2,7 @@
 
 import pytest
 
-from nanofab_cli.agent import VARIANTS
+from nanofab_cli.agent import VARIANTS, AgentConfig
 from nanofab_cli.simulation import capacity, job
 
 
@@ -17,7 +17,7 @@ def test_the_peak_grows_with_runs_episodes_and_variants():
 
 
 def test_a_run_is_planned_with_at_least_its_agent_and_its_longest_experience():
-    per_run = capacity.bytes_per_run(job.AgentConfig(), 150)
+    per_run = capacity.bytes_per_run(AgentConfig(), 150)
     # 150 episodes of at most 140 steps, 40 bytes a transition, and the live + target networks
     assert per_run > 150 * 140 * 40 + 2 * 1236 * 4
     assert per_run < 20 * 2**20  # and not absurdly more (measured: 1.8 MB in a hard case)
