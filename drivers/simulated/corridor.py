@@ -11,8 +11,8 @@ The tip-molecule bond holds at a tip position p (Å, relative to the bonding ori
 with r = |p| and d the distance from p to the reference polyline. The two narrow bands give the two
 heights of raised rupture probability seen in the experiment (paper Fig. 1C and 2B).
 
-The criterion is used by the `simulate` job and by the simulated microscope alike, so it lives here
-and depends on numpy only.
+A simulated tip (`tip.py`) builds its corridor from its trajectory and strength; the `simulate` job and
+the simulated microscope alike ask it. numpy only.
 """
 
 from __future__ import annotations
@@ -251,7 +251,10 @@ class Corridor:
         r = np.linalg.norm(p, axis=1)
         near = r <= PLANE_RADIUS_ANGSTROM
         holds = np.empty(len(p), dtype=bool)
-        holds[near] = p[near] @ self.plane_normal <= self.plane_offset
+        # n·p written out, not as a matrix product: BLAS may round a row's product differently with other
+        # rows beside it, and whether one run's bond holds must not depend on the other runs of its batch.
+        q, n = p[near], self.plane_normal
+        holds[near] = (q[:, 0] * n[0] + q[:, 1] * n[1]) + q[:, 2] * n[2] <= self.plane_offset
         far = ~near
         if far.any():
             holds[far] = distance_to_polyline(p[far], self.polyline) <= self.allowed_distance(r[far])
