@@ -7,7 +7,7 @@ import sys
 import pytest
 import torch
 
-from drivers.simulated.corridor import Corridor
+from drivers.simulated.tip import SimulatedTip, TipBatch
 from nanofab_cli.agent import config, kinds
 from nanofab_cli.agent.interface import LiftingAgent
 from tests.agent import toy_kind
@@ -145,7 +145,7 @@ def test_the_runner_drives_a_second_kind(monkeypatch):
     from nanofab_cli.simulation.runner import simulate_variant
 
     toy_kind.register(monkeypatch)
-    result = simulate_variant("tally", runs=3, corridor=Corridor.builtin(), max_episodes=4, seed=1)
+    result = simulate_variant("tally", TipBatch.of(SimulatedTip(), 3), max_episodes=4, seed=1)
     assert [len(r.episode_lengths) for r in result.runs if r.n is None] == [4] * sum(r.n is None for r in result.runs)
     assert result.showcase.snapshots and len(result.showcase.snapshots[0]["params"]) == toy_kind.LAYERS * 5
 
