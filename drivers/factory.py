@@ -46,8 +46,9 @@ class SimulatedStation:
 
 
 @dataclass
-class Microscope:
-    """A positioner and a junction readout, and what they are."""
+class ConnectedMicroscope:
+    """An opened microscope (a drivers.protocols.Microscope): its positioner and readout, what they are, and
+    what to release when it is closed."""
 
     positioner: Positioner
     readout: JunctionReadout
@@ -70,20 +71,20 @@ class Microscope:
                 except Exception as exc:
                     log.warning("releasing an instrument failed: %s", exc)
 
-    def __enter__(self) -> "Microscope":
+    def __enter__(self) -> "ConnectedMicroscope":
         return self
 
     def __exit__(self, *exc_info) -> None:
         self.close()
 
 
-def open_simulated(station: SimulatedStation) -> Microscope:
+def open_simulated(station: SimulatedStation) -> ConnectedMicroscope:
     """The simulated microscope, through the same envelope and positioner as real instruments."""
     junction = SimulatedJunction(station.tip, seed=station.seed)
     source = SimulatedSource(junction, SIMULATED_ANGSTROM_PER_VOLT)
     envelope = OffsetEnvelope(source, SIMULATED_LIMITS, sleep=station.sleep)
     axes = {a: Axis(a, SIMULATED_ANGSTROM_PER_VOLT[a]) for a in ("x", "y", "z")}
-    return Microscope(
+    return ConnectedMicroscope(
         positioner=PiezoPositioner(envelope, axes),
         readout=SimulatedReadout(junction),
         description=f"simulated microscope ({station.tip.describe()}, seed {station.seed})",
@@ -97,7 +98,7 @@ def open_microscope(
     audit_path: str | Path | None = None,
     dry_run: bool = False,
     sleep: Callable[[float], None] = time.sleep,
-) -> Microscope:
+) -> ConnectedMicroscope:
     """Driver objects for a station: a SimulatedStation, or a StationConfig of real instruments.
 
     For real instruments, every command is appended to the audit log at `audit_path` (the run's
@@ -116,7 +117,7 @@ def open_instruments(
     audit_path: str | Path | None = None,
     dry_run: bool = False,
     sleep: Callable[[float], None] = time.sleep,
-) -> Microscope:
+) -> ConnectedMicroscope:
     """Connect the station's instruments: sources -> OffsetEnvelope -> PiezoPositioner, DMM / gain -> readout.
 
     Each instrument is opened by its registered driver, on a VISA transport (or a dry run's).
@@ -200,7 +201,7 @@ def open_instruments(
         raise
 
     where = ", ".join(f"{a.axis} on {a.instrument} ch {a.channel}" for a in station.axes.values())
-    return Microscope(
+    return ConnectedMicroscope(
         positioner=positioner,
         readout=readout,
         description=f"{'dry run of ' if dry_run else ''}station {station.path}: offsets {where}; current via "

@@ -71,3 +71,18 @@ class SetpointSource(Protocol):
 
     def close(self) -> None:
         """Release the instrument."""
+
+
+@runtime_checkable
+class Microscope(Protocol):
+    """What the lift engine and `calibrate` use of a microscope: a positioner, a readout, and what it is.
+
+    `drivers/factory.py` opens one (`ConnectedMicroscope`, simulated or real) and closes it; the code
+    that runs on it sees only these members.
+    """
+
+    positioner: Positioner
+    readout: JunctionReadout
+    description: str
+    """What it is, for the run's record: the simulated tip, or the station and its instruments."""
+

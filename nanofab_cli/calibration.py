@@ -8,7 +8,7 @@ from typing import Callable
 
 import numpy as np
 
-from drivers.factory import Microscope
+from drivers.protocols import Microscope
 from nanofab_cli.episode.detection import DEFAULT_RUPTURE_FACTOR, Calibration
 from nanofab_cli.store import now_iso
 

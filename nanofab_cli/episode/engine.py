@@ -2,7 +2,9 @@
 
 APPROACH -> EPISODE -> RUPTURE | SUCCESS -> RESET -> TRAIN -> APPROACH ... -> DONE, with PAUSED and
 STOPPED reachable from every working state. The engine talks to the microscope only through the
-driver Protocols, to the agent only through its library API, and to the profile only through the store.
+driver Protocols (drivers/protocols.py: Microscope, Positioner, JunctionReadout), to the agent only
+through the LiftingAgent Protocol (agent/interface.py; its kind from agent/kinds.py), to the task only
+through drivers/task.py, and to the profile only through the store.
 
 Interrupts: the first Ctrl-C lets the step in hand finish, returns the tip to the origin and pauses; the
 episode in progress is abandoned (the agent returns to its last saved state). A second Ctrl-C, or any
@@ -27,9 +29,9 @@ from typing import Any, Callable, Iterator, Protocol
 
 import torch
 
-from drivers.factory import Microscope
+from drivers.protocols import Microscope
 from drivers.signals import Stopped, deferred, describe
-from drivers.task import RUPTURE_REWARD, STEP_REWARD, SUCCESS_REWARD
+from drivers.task import REWARD
 from nanofab_cli.agent import kinds, lattice
 from nanofab_cli.episode.detection import Calibration, StepOutcome, classify_step
 from nanofab_cli.episode.states import TERMINAL, State, check_transition
@@ -278,8 +280,7 @@ class LiftEngine:
             positioner.move_to(target)
             current = readout.read_current()
             outcome = classify_step(episode["current"], current, target[2], self.calibration)
-            reward = {StepOutcome.CONTINUE: STEP_REWARD, StepOutcome.RUPTURE: RUPTURE_REWARD,
-                      StepOutcome.SUCCESS: SUCCESS_REWARD}[outcome]
+            reward = REWARD[outcome]
             terminal = outcome is not StepOutcome.CONTINUE
             self.agent.observe(index, action, torch.tensor([reward]), new_index, torch.tensor([terminal]),
                                torch.ones(1, dtype=torch.bool))

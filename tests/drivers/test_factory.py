@@ -5,8 +5,8 @@ import pytest
 
 import drivers.factory as factory
 from drivers.errors import InstrumentError, LimitError
-from drivers.factory import Microscope, SimulatedStation, open_microscope
-from drivers.protocols import JunctionReadout, Positioner
+from drivers.factory import ConnectedMicroscope, SimulatedStation, open_microscope
+from drivers.protocols import JunctionReadout, Microscope, Positioner
 from drivers.station import load_station
 from labtools import EXAMPLE_STATION, read_audit
 
@@ -88,7 +88,7 @@ def test_close_releases_every_instrument_even_when_one_fails():
         def close(self):
             raise OSError("gone")
 
-    microscope = Microscope(Positioner(), None, "test", False, sources=[Source()],
+    microscope = ConnectedMicroscope(Positioner(), None, "test", False, sources=[Source()],
                             closers=[lambda: released.append("dmm"), lambda: released.append("audit")])
     microscope.close()
     assert released == ["origin", "dmm", "audit"]
@@ -124,3 +124,10 @@ def test_a_dry_run_on_a_driver_in_metres_moves_it_in_metres_within_its_envelope(
             microscope.positioner.move_to((0.0, 0.0, 30.0))
     z_writes = [c for _, i, c in read_audit(audit) if i == "stage (dry run)" and c.startswith("POSz ")]
     assert z_writes == [f"POSz {k * 1e-11:.9e}" for k in (1, 2, 3, 4, 5, 4, 3, 2, 1)] + ["POSz 0.000000000e+00"]
+
+
+def test_an_opened_microscope_is_what_the_engine_and_calibrate_program_against():
+    with open_microscope(SimulatedStation()) as microscope:
+        assert isinstance(microscope, Microscope)
+        assert isinstance(microscope.positioner, Positioner) and isinstance(microscope.readout, JunctionReadout)
+    assert not isinstance(object(), Microscope)  # the Protocol asks for its members
