@@ -20,8 +20,8 @@ import torch
 
 from drivers.simulated.tip import SimulatedTip
 from nanofab_cli.agent import Agent, AgentConfig, lattice
-from nanofab_cli.simulation import job
-from nanofab_cli.simulation.results import episode_statistics
+from nanofab_cli.benchmark import campaign
+from nanofab_cli.benchmark.results import episode_statistics
 
 
 def filled_agent(runs: int, episodes: int = 20, steps: int = 60, seed: int = 0) -> Agent:
@@ -56,15 +56,15 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--runs", type=int, default=80)
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--shards", type=int, default=job.RUN_SHARDS)
+    parser.add_argument("--shards", type=int, default=campaign.RUN_SHARDS)
     parser.add_argument("--skip-simulation", action="store_true")
     args = parser.parse_args()
     torch.set_num_threads(1)
     print(f"torch {torch.__version__}, {os.cpu_count()} cores")
     if not args.skip_simulation:
-        settings = job.SimulateSettings(runs=args.runs, seed=args.seed, shards=args.shards)
+        settings = campaign.SimulateSettings(runs=args.runs, seed=args.seed, shards=args.shards)
         started = time.perf_counter()
-        outcome = job.run(settings, SimulatedTip())
+        outcome = campaign.run(settings, SimulatedTip())
         wall = time.perf_counter() - started
         children = resource.getrusage(resource.RUSAGE_CHILDREN)
         cpu = time.process_time() + children.ru_utime + children.ru_stime

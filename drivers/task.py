@@ -3,7 +3,7 @@ rewards, and how a step of an episode ends.
 
 This is not an instrument, nor a driver: it is the task the agent is set, written once for everyone who
 needs it. The agent (`nanofab_cli/agent/lattice.py` builds its tensors from it, `agent/dyna.py` its model's
-rewards), the batched simulator (`nanofab_cli/simulation/environment.py`) and the lift engine take the
+rewards), the batched simulator (`nanofab_cli/benchmark/environment.py`) and the lift engine take the
 actions and rewards from here, and the simulated microscope (`drivers/simulated/`) its success height; it
 lives on the drivers' side because drivers import nothing from `nanofab_cli`. numpy only, no torch.
 

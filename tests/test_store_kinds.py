@@ -10,7 +10,7 @@ import pytest
 import torch
 import yaml
 
-from nanofab_cli import profile_format, profile_schema
+from nanofab_cli import profile_schema
 from nanofab_cli.agent import kinds
 from nanofab_cli.store import ProfileError, TipMemory, TipStore, load_pretrained
 from tests.agent import toy_kind

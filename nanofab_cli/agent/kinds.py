@@ -44,7 +44,7 @@ class AgentKind:
     profile_arrays: str
     """`module:attribute` of its interface.ProfileArrays: its files of arrays in a tip's profile."""
     figure: str | None
-    """The report's figure of its snapshots (report/job.py's FIGURE_NAMES key), None if it has none."""
+    """The report's figure of its snapshots (report/build.py's FIGURE_NAMES key), None if it has none."""
 
     @property
     def default_variant(self) -> str:

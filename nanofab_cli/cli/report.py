@@ -20,17 +20,17 @@ from nanofab_cli.cli.console import confirmation_table, console, fail, report_ta
               help="Rich tables, or the statistics as JSON on stdout.")
 def report(arguments, tip, tips, out, profiles_root, output_format) -> None:
     """Statistics and figures of a `nanofab simulate` results file, or of real tips."""
-    from nanofab_cli.report import job
+    from nanofab_cli.report import build
     from nanofab_cli.report.groups import ReportError
 
     try:
-        stats, figures = job.run(arguments, tip, tips, out, profiles_root)
+        stats, figures = build.run(arguments, tip, tips, out, profiles_root)
     except ReportError as exc:
         fail(str(exc))
     if output_format == "json":
-        click.echo(job.as_json(stats, figures))
+        click.echo(build.as_json(stats, figures))
         return
-    console.print(report_table(job.table_rows(stats), title=f"Episodes to success, {stats.source}",
+    console.print(report_table(build.table_rows(stats), title=f"Episodes to success, {stats.source}",
                                group_label=stats.group_label))
     states = stats.settings.get("confirmation_states") if stats.group_label == "tip" else None  # tips only
     if states:

@@ -37,18 +37,18 @@ def simulate(runs, agent, trajectory, tip_strength, max_episodes, seed, shards, 
     """Run many independent agents at once against the synthetic corridor task."""
     from drivers.signals import Stopped
     from drivers.simulated.corridor import TrajectoryError
-    from nanofab_cli.simulation import job
+    from nanofab_cli.benchmark import campaign
 
     try:
-        settings = job.SimulateSettings(runs, agent, trajectory, tip_strength, max_episodes, seed, shards,
+        settings = campaign.SimulateSettings(runs, agent, trajectory, tip_strength, max_episodes, seed, shards,
                                         bounded_target=not paper_target)
-        tip = job.simulated_tip(settings)
+        tip = campaign.simulated_tip(settings)
         if out is not None:
-            job.check_writable(out)
+            campaign.check_writable(out)
         if save_agent is not None and len(settings.variants) != 1:
             raise ValueError("--save-agent needs a single --agent variant, not all")
         if save_agent is not None:
-            job.check_writable(Path(save_agent) / "CURRENT")  # the profile's pointer file, written last
+            campaign.check_writable(Path(save_agent) / "CURRENT")  # the profile's pointer file, written last
         settings.check_capacity()
     except (TrajectoryError, ValueError) as exc:
         fail(str(exc))
@@ -56,7 +56,7 @@ def simulate(runs, agent, trajectory, tip_strength, max_episodes, seed, shards, 
     say(f"simulate: {runs} run(s) of {agent}, corridor around the {source}, tip strength {tip_strength:g}, seed {seed}")
     try:
         with SimulationProgress(settings.variants, runs) as on_progress:
-            outcome = job.run(settings, tip, on_progress, save_agent_to=save_agent)
+            outcome = campaign.run(settings, tip, on_progress, save_agent_to=save_agent)
     except Stopped as stop:  # any stop signal: the workers are stopped, nothing is written
         fail(f"aborted: {stop}; nothing was written", code=130)
     console.print(variant_table(outcome.table_rows(), title=f"Episodes to success, {runs} runs (Fig. 2D)"))
@@ -77,7 +77,7 @@ def _write_results(outcome, out: Path) -> str | None:
     """
     import json
 
-    from nanofab_cli.simulation.results import write_results_elsewhere
+    from nanofab_cli.benchmark.results import write_results_elsewhere
 
     try:
         outcome.save(out)

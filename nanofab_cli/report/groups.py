@@ -1,6 +1,6 @@
 """Groups of experiments (a simulated variant, a real tip) and the statistics the report draws from them.
 
-An adapter turns its source into `Group`s (and, where weights were saved, a `Showcase`); everything
+An adapter turns its source into `Group`s (and, where weights were saved, a `ShowcaseSnapshots`); everything
 after that is shared: `report_statistics` gives the numbers for the tables, the JSON and the figures.
 """
 
@@ -76,7 +76,7 @@ class ValueSnapshot:
 
 
 @dataclass(frozen=True)
-class Showcase:
+class ShowcaseSnapshots:
     """Snapshots of the agent of one experiment (for the Q-agent, its value function), and the vertical
     plane its trajectories lie in."""
 
@@ -86,7 +86,7 @@ class Showcase:
     direction_xy: tuple[float, float] = (-2**-0.5, -2**-0.5)
     """Unit vector of the plane's lateral coordinate D (the built-in trajectory heads along (-1, -1)/sqrt 2)."""
     kind: str = kinds.DEFAULT_KIND
-    """The agent's kind (agent/kinds.py), whose figure draws the snapshots (report/job.py)."""
+    """The agent's kind (agent/kinds.py), whose figure draws the snapshots (report/build.py)."""
 
 
 @dataclass
@@ -127,7 +127,7 @@ class ReportStatistics:
 
     source: str
     groups: list[GroupStatistics]
-    showcase: Showcase | None = None
+    showcase: ShowcaseSnapshots | None = None
     settings: dict[str, Any] = field(default_factory=dict)
     group_label: str = "agent variant"
     """What a group is, for axis labels and table headers ("agent variant", "tip")."""
@@ -190,7 +190,7 @@ def group_statistics(group: Group, crossing_extent: tuple[float, float, float, f
 def report_statistics(
     groups: list[Group],
     source: str,
-    showcase: Showcase | None = None,
+    showcase: ShowcaseSnapshots | None = None,
     settings: dict[str, Any] | None = None,
     group_label: str = "agent variant",
 ) -> ReportStatistics:

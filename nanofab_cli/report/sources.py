@@ -15,9 +15,9 @@ import numpy as np
 
 from nanofab_cli.agent import kinds
 from nanofab_cli.report.groups import (
-    Episode, Experiment, Group, ReportError, ReportStatistics, Showcase, ValueSnapshot, report_statistics,
+    Episode, Experiment, Group, ReportError, ReportStatistics, ShowcaseSnapshots, ValueSnapshot, report_statistics,
 )
-from nanofab_cli.simulation.results import ResultsError, read_results
+from nanofab_cli.benchmark.results import ResultsError, read_results
 
 # The agent's lattice step in z (nanofab_cli.agent.lattice.Z_STEP_ANGSTROM); not imported from there
 # because lattice.py loads torch, which a table or JSON report does not need.
@@ -71,7 +71,7 @@ def from_results_file(path: Path) -> ReportStatistics:
         raise ReportError(f"{path}: {exc}") from None
 
 
-def simulate_groups(document: dict[str, Any]) -> tuple[list[Group], Showcase | None]:
+def simulate_groups(document: dict[str, Any]) -> tuple[list[Group], ShowcaseSnapshots | None]:
     """Groups in the paper's order from a simulate document, and the value showcase of the first one with snapshots."""
     variants = sorted(
         document["variants"],
@@ -126,7 +126,7 @@ def variant_kind(variant: dict[str, Any]) -> str:
     return kind
 
 
-def _showcase(variant: dict[str, Any]) -> Showcase | None:
+def _showcase(variant: dict[str, Any]) -> ShowcaseSnapshots | None:
     show = variant.get("showcase") or {}
     snapshots = show.get("snapshots") or []
     if not snapshots:
@@ -143,4 +143,4 @@ def _showcase(variant: dict[str, Any]) -> Showcase | None:
         rupture = ruptures.get(k)
         items.append(ValueSnapshot(k, tuple(float(p) for p in snap["params"]), trajectory,
                                    None if rupture is None else tuple(float(c) for c in rupture)))
-    return Showcase(variant["variant"], f"run {run_id}", tuple(items), kind=kind)
+    return ShowcaseSnapshots(variant["variant"], f"run {run_id}", tuple(items), kind=kind)

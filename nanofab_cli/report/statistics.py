@@ -12,7 +12,7 @@ from typing import Any, Iterable, NamedTuple, Sequence
 
 import numpy as np
 
-from nanofab_cli.simulation.results import episode_statistics
+from nanofab_cli.benchmark.results import episode_statistics
 
 RUPTURE_INTERVAL_ANGSTROM = 0.5
 """Width of the z intervals of the rupture probability (paper Fig. 1C, 2B)."""

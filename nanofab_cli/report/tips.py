@@ -16,7 +16,7 @@ import numpy as np
 from nanofab_cli.agent import kinds
 from nanofab_cli.deposit import experiment_state
 from nanofab_cli.report.groups import (
-    Episode, Experiment, Group, ReportError, ReportStatistics, Showcase, ValueSnapshot, report_statistics,
+    Episode, Experiment, Group, ReportError, ReportStatistics, ShowcaseSnapshots, ValueSnapshot, report_statistics,
 )
 from nanofab_cli.profile_schema import SNAPSHOT_FIELD
 from nanofab_cli.store import ProfileError, TipStore
@@ -48,7 +48,7 @@ def tip_group(tip: str, experiments: list[dict[str, Any]], episodes: list[dict[s
 
 
 def tip_showcase(tip: str, experiments: list[dict[str, Any]], episodes: list[dict[str, Any]],
-                 kind: str = kinds.DEFAULT_KIND) -> Showcase | None:
+                 kind: str = kinds.DEFAULT_KIND) -> ShowcaseSnapshots | None:
     """The snapshots of the agent (of kind `kind`) in the tip's latest counted experiment that has them."""
     for experiment in reversed(experiments):
         if experiment_state(experiment) not in COUNTED_STATES:
@@ -64,7 +64,7 @@ def tip_showcase(tip: str, experiments: list[dict[str, Any]], episodes: list[dic
                 int(r["episode"]), tuple(float(v) for v in r[SNAPSHOT_FIELD]),
                 None if trajectory is None else np.asarray(trajectory, dtype=float).reshape(-1, 3),
                 None if rupture is None else tuple(float(c) for c in rupture)))
-        return Showcase(tip, f"{tip}/{experiment['number']}", tuple(snapshots), kind=kind)
+        return ShowcaseSnapshots(tip, f"{tip}/{experiment['number']}", tuple(snapshots), kind=kind)
     return None
 
 

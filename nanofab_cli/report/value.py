@@ -1,7 +1,7 @@
 """The Q-agent's figure (kind q-network): the state value V on the vertical plane of a trajectory,
 from its snapshots, the saved network weights (paper Fig. 2C).
 
-report/job.py draws it for a showcase whose agent's kind names it (kinds.AgentKind.figure). The only
+report/build.py draws it for a showcase whose agent's kind names it (kinds.AgentKind.figure). The only
 part of the report that needs torch; it is imported when V is evaluated, so that tables and JSON do
 not load it.
 """
@@ -12,7 +12,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from nanofab_cli.report.groups import ReportError, Showcase
+from nanofab_cli.report.groups import ReportError, ShowcaseSnapshots
 
 GRID_STEP_ANGSTROM = 0.1
 
@@ -70,7 +70,7 @@ def state_values(params: np.ndarray, positions_angstrom: np.ndarray) -> np.ndarr
     return v.numpy().astype(float)
 
 
-def value_plane(showcase: Showcase, step: float = GRID_STEP_ANGSTROM) -> ValuePlane:
+def value_plane(showcase: ShowcaseSnapshots, step: float = GRID_STEP_ANGSTROM) -> ValuePlane:
     """V of every snapshot of the showcase on the vertical plane along its direction."""
     if not showcase.snapshots:
         raise ReportError(f"{showcase.group}: no value-function snapshots to draw")

@@ -87,7 +87,7 @@ def test_every_kind_can_take_a_memory_from_another_tip(kind):
 
 
 def test_every_kind_names_its_arrays_and_a_figure_the_report_has():
-    from nanofab_cli.report.job import FIGURE_NAMES, SNAPSHOT_FIGURES
+    from nanofab_cli.report.build import FIGURE_NAMES, SNAPSHOT_FIGURES
 
     for kind in kinds.KINDS.values():
         arrays = kind.arrays()
@@ -112,7 +112,7 @@ def test_the_variants_are_written_once_and_read_by_simulate_and_the_report():
 def test_the_registry_and_the_variants_load_no_torch():
     code = ("import sys\n"
             "import nanofab_cli.agent, nanofab_cli.agent.kinds, nanofab_cli.agent.interface\n"
-            "import nanofab_cli.cli.simulate, nanofab_cli.report.sources, nanofab_cli.report.job\n"
+            "import nanofab_cli.cli.simulate, nanofab_cli.report.sources, nanofab_cli.report.build\n"
             "print('torch' in sys.modules)\n")
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stderr
@@ -142,7 +142,7 @@ def test_the_default_kind_is_the_papers_q_agent():
 
 
 def test_the_runner_drives_a_second_kind(monkeypatch):
-    from nanofab_cli.simulation.runner import simulate_variant
+    from nanofab_cli.benchmark.runner import simulate_variant
 
     toy_kind.register(monkeypatch)
     result = simulate_variant("tally", TipBatch.of(SimulatedTip(), 3), max_episodes=4, seed=1)
@@ -157,7 +157,7 @@ def test_a_lift_with_a_second_kind_is_saved_in_its_kind_and_reported_with_a_note
     from nanofab_cli.episode.detection import Calibration
     from nanofab_cli.episode.engine import Interrupts, LiftEngine, new_experiment
     from nanofab_cli.episode.session import starting_memory
-    from nanofab_cli.report import job
+    from nanofab_cli.report import build
     from nanofab_cli.store import TipStore
 
     toy_kind.register(monkeypatch)
@@ -175,6 +175,6 @@ def test_a_lift_with_a_second_kind_is_saved_in_its_kind_and_reported_with_a_note
     assert meta["schema_version"] == 2 and meta["agent_kind"] == "tally"
     assert sorted(p.name for p in store.current_generation().iterdir()) == ["episodes.json", "meta.yaml", "tally.npz"]
     assert saved.episodes[0]["value_snapshot_params"]  # episode 1 is a snapshot episode
-    stats, figures = job.run([], tip="T", out_dir=tmp_path / "figures", profiles_root=tmp_path)
-    assert not any(p.name == job.FIGURE_NAMES["value_function"] for p in figures)
+    stats, figures = build.run([], tip="T", out_dir=tmp_path / "figures", profiles_root=tmp_path)
+    assert not any(p.name == build.FIGURE_NAMES["value_function"] for p in figures)
     assert stats.notes == ["T: agents of kind tally have no figure of their snapshots; none is drawn"]

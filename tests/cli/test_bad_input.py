@@ -98,7 +98,7 @@ def test_an_error_line_never_carries_a_terminal_escape(places):
 
 
 def test_report_json_is_strict_json(places, tmp_path):
-    from nanofab_cli.simulation.results import SCHEMA
+    from nanofab_cli.benchmark.results import SCHEMA
 
     document = {"schema": SCHEMA, "settings": {"max_episodes": 2, "comment": float("nan"), "gain": float("inf")},
                 "variants": [{"variant": "both", "runs": [

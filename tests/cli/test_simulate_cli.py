@@ -10,7 +10,7 @@ import time
 
 import pytest
 
-from nanofab_cli.simulation.results import read_results
+from nanofab_cli.benchmark.results import read_results
 from tests.cli.helpers import nanofab, one_error_line, run_in_process
 
 QUICK = ["--tip-strength", "2.5", "--max-episodes", "30"]
@@ -215,7 +215,7 @@ def full_disk_at(monkeypatch):
     """Writing the results file to the given path fails as on a full disk (root ignores chmod, so no folder will do)."""
     import errno
 
-    from nanofab_cli.simulation import results
+    from nanofab_cli.benchmark import results
 
     real = results.write_atomically
     targets = []
@@ -252,7 +252,7 @@ def test_when_nothing_can_be_written_the_results_are_printed(tmp_path, monkeypat
     import json
     import tempfile
 
-    from nanofab_cli.simulation import results
+    from nanofab_cli.benchmark import results
 
     def no_space(*args, **kwargs):
         raise OSError(28, "No space left on device")
@@ -269,7 +269,7 @@ def test_when_nothing_can_be_written_the_results_are_printed(tmp_path, monkeypat
 
 def test_a_folder_that_cannot_be_written_is_refused_before_any_run(tmp_path, monkeypatch, capsys):
     from nanofab_cli import files
-    from nanofab_cli.simulation import job
+    from nanofab_cli.benchmark import campaign
 
     def no_space(*args, **kwargs):
         raise OSError(28, "No space left on device")
@@ -278,7 +278,7 @@ def test_a_folder_that_cannot_be_written_is_refused_before_any_run(tmp_path, mon
         raise AssertionError("the simulation started although its results could not be written")
 
     monkeypatch.setattr(files.tempfile, "NamedTemporaryFile", no_space)
-    monkeypatch.setattr(job, "run", must_not_run)
+    monkeypatch.setattr(campaign, "run", must_not_run)
     code, stdout, err = run_in_process(capsys, *TINY, "--out", str(tmp_path / "r.json"))
     assert code == 2 and err.strip().splitlines() == [
         f"nanofab: error: {tmp_path / 'r.json'}: cannot be written: a test file could not be written in {tmp_path} "
@@ -308,7 +308,7 @@ def test_the_seed_bound_is_the_one_simulate_checks():
     import math
 
     from nanofab_cli.cli import params
-    from nanofab_cli.simulation.job import SimulateSettings
+    from nanofab_cli.benchmark.campaign import SimulateSettings
 
     SimulateSettings(runs=1, seed=params.SEED_MAX)
     with pytest.raises(ValueError, match="--seed"):

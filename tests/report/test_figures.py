@@ -8,7 +8,7 @@ from matplotlib.collections import PathCollection, QuadMesh
 from matplotlib.image import AxesImage, imread
 
 from nanofab_cli.report import figures, maps
-from nanofab_cli.report.groups import Episode, Experiment, Group, Showcase, ValueSnapshot, report_statistics
+from nanofab_cli.report.groups import Episode, Experiment, Group, ShowcaseSnapshots, ValueSnapshot, report_statistics
 from nanofab_cli.report.swarm import swarm_offsets
 
 
@@ -138,7 +138,7 @@ def showcase():
     params = network.init_params(2, torch.Generator().manual_seed(1))
     t1 = _trajectory((-1, -1), 30)
     t2 = _trajectory((-1, -1), 60)
-    return Showcase("both", "run 0", (
+    return ShowcaseSnapshots("both", "run 0", (
         ValueSnapshot(1, tuple(params[0].tolist()), t1, tuple(t1[-1])),
         ValueSnapshot(5, tuple(params[1].tolist()), t2, None),
     ))

@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 from matplotlib.image import imread
 
-from nanofab_cli.report import job
-from nanofab_cli.simulation.results import SCHEMA, episode_statistics
+from nanofab_cli.report import build
+from nanofab_cli.benchmark.results import SCHEMA, episode_statistics
 from tests.cli.helpers import run_in_process
 
 SUCCESS_STEPS = 140
@@ -109,7 +109,7 @@ def test_out_writes_the_five_figures_and_prints_their_paths(results_file, tmp_pa
     code, out, err = run_in_process(capsys, "report", str(results_file), "--out", str(out_dir))
     assert code == 0, err
     names = sorted(p.name for p in out_dir.iterdir())
-    assert names == sorted(job.FIGURE_NAMES.values())
+    assert names == sorted(build.FIGURE_NAMES.values())
     for name in names:
         assert str(out_dir / name) in out
         image = imread(out_dir / name)
@@ -117,8 +117,8 @@ def test_out_writes_the_five_figures_and_prints_their_paths(results_file, tmp_pa
 
 
 def test_json_with_out_stays_valid_json_and_lists_the_figures(results_file, tmp_path, capsys, monkeypatch):
-    drawn = [tmp_path / name for name in job.FIGURE_NAMES.values()]
-    monkeypatch.setattr(job, "write_figures", lambda stats, out_dir: drawn)  # drawing is tested above
+    drawn = [tmp_path / name for name in build.FIGURE_NAMES.values()]
+    monkeypatch.setattr(build, "write_figures", lambda stats, out_dir: drawn)  # drawing is tested above
     code, out, err = run_in_process(capsys, "report", str(results_file), "--format", "json", "--out", str(tmp_path))
     assert code == 0, err
     assert json.loads(out)["figures"] == [str(p) for p in drawn]
@@ -179,8 +179,8 @@ def test_tables_and_json_do_not_load_matplotlib(results_file):
     import sys
 
     code = (
-        "import sys; from nanofab_cli.report import job\n"
-        f"job.run([{str(results_file)!r}])\n"
+        "import sys; from nanofab_cli.report import build\n"
+        f"build.run([{str(results_file)!r}])\n"
         "print('matplotlib' in sys.modules)\n"
     )
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
@@ -189,7 +189,7 @@ def test_tables_and_json_do_not_load_matplotlib(results_file):
 
 
 def test_rupture_heights_from_the_file_match_the_episode_lengths(results_file):
-    stats = job.load(results_file)
+    stats = build.load(results_file)
     both = stats.groups[0]
     # every rupture is at the end of its episode: z = 0.1 * steps
     z = np.sort(both.early_ruptures[:, 2])
@@ -213,7 +213,7 @@ def test_a_variant_that_names_no_kind_is_drawn_as_the_q_agents(tmp_path, capsys)
     results = _results_with_kind(tmp_path, "my-own-agent")  # a variant of no registered kind, as files were
     code, out, err = run_in_process(capsys, "report", str(results), "--out", str(tmp_path / "figs"))
     assert code == 0, err
-    assert (tmp_path / "figs" / job.FIGURE_NAMES["value_function"]).exists()
+    assert (tmp_path / "figs" / build.FIGURE_NAMES["value_function"]).exists()
 
 
 def test_a_kind_without_a_figure_gives_a_note_and_the_other_figures(tmp_path, capsys):
@@ -221,7 +221,7 @@ def test_a_kind_without_a_figure_gives_a_note_and_the_other_figures(tmp_path, ca
     code, out, err = run_in_process(capsys, "report", str(results), "--out", str(tmp_path / "figs"))
     assert code == 0, err
     names = sorted(p.name for p in (tmp_path / "figs").iterdir())
-    assert names == sorted(v for k, v in job.FIGURE_NAMES.items() if k != "value_function")
+    assert names == sorted(v for k, v in build.FIGURE_NAMES.items() if k != "value_function")
     assert "plan: the snapshots of its agent are not drawn: 'planner' is not a kind of agent this nanofab knows" \
         in " ".join(out.split())
     code, out, err = run_in_process(capsys, "report", str(results), "--out", str(tmp_path / "figs"), "--format", "json")

@@ -17,7 +17,7 @@ from rich.console import Console
 
 from nanofab_cli.cli import main
 from nanofab_cli.cli.console import report_table
-from nanofab_cli.report import job
+from nanofab_cli.report import build
 from nanofab_cli.report.groups import ReportError
 from nanofab_cli.report.sources import from_results_file
 from tests.cli.helpers import nanofab, one_error_line
@@ -26,7 +26,7 @@ from tests.report.test_report_cli import run_record, variant
 
 @pytest.fixture(scope="module")
 def documents():
-    from nanofab_cli.simulation import job as simulation
+    from nanofab_cli.benchmark import campaign as simulation
 
     settings_ = simulation.SimulateSettings(runs=2, max_episodes=3, tip_strength=2.5, shards=1)
     simulated = simulation.run(settings_, simulation.simulated_tip(settings_)).document()
@@ -92,8 +92,8 @@ def test_a_damaged_results_file_is_read_or_refused_with_a_report_error(documents
     except ReportError as exc:
         assert str(path) in str(exc) and "\n" not in str(exc)
         return
-    strict_json(job.as_json(stats))
-    Console(file=io.StringIO(), width=120).print(report_table(job.table_rows(stats), title=stats.source))
+    strict_json(build.as_json(stats))
+    Console(file=io.StringIO(), width=120).print(report_table(build.table_rows(stats), title=stats.source))
 
 
 def test_the_real_documents_themselves_are_read(documents, tmp_path):
@@ -163,7 +163,7 @@ def test_a_file_nested_100000_deep_is_one_line(tmp_path):
 
 
 def test_a_huge_results_file_is_refused_before_it_is_read(tmp_path, monkeypatch, capsys):
-    from nanofab_cli.simulation import results
+    from nanofab_cli.benchmark import results
 
     monkeypatch.setattr(results, "MAX_RESULTS_BYTES", 1000)
     path = tmp_path / "huge.json"

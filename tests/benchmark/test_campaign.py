@@ -4,10 +4,10 @@ import torch
 
 from drivers.simulated.tip import SimulatedTip, TipBatch
 from nanofab_cli.agent import Agent, AgentConfig
-from nanofab_cli.simulation import job
-from nanofab_cli.simulation import shards as shards_module
-from nanofab_cli.simulation.pretrained import FirstSuccess
-from nanofab_cli.simulation.runner import simulate_variant
+from nanofab_cli.benchmark import campaign
+from nanofab_cli.benchmark import shards as shards_module
+from nanofab_cli.benchmark.pretrained import FirstSuccess
+from nanofab_cli.benchmark.runner import simulate_variant
 
 QUICK = dict(tip_strength=2.5, max_episodes=5)
 
@@ -17,32 +17,32 @@ def records(outcome):
 
 
 def test_every_run_is_in_exactly_one_shard():
-    settings = job.SimulateSettings(runs=7, agent="all", shards=3)
-    shards = job.shards_of(settings)
+    settings = campaign.SimulateSettings(runs=7, agent="all", shards=3)
+    shards = campaign.shards_of(settings)
     assert len(shards) == 4 * 3
     for variant in settings.variants:
         ids = sorted(i for s in shards if s.variant == variant for i in s.run_ids(7))
         assert ids == list(range(7))
     assert len({s.seed(0) for s in shards if s.variant == "both"}) == 3  # each shard its own random stream
-    assert job.shards_of(job.SimulateSettings(runs=1, shards=4)) == [job.Shard("both", 0, 1)]
+    assert campaign.shards_of(campaign.SimulateSettings(runs=1, shards=4)) == [campaign.Shard("both", 0, 1)]
 
 
 def test_results_do_not_depend_on_the_cores_that_computed_them(monkeypatch):
-    settings = job.SimulateSettings(runs=4, seed=5, **QUICK)
-    tip = job.simulated_tip(settings)
-    parallel = job.run(settings, tip)
-    monkeypatch.setattr(job.os, "cpu_count", lambda: 1)
-    sequential = job.run(settings, tip)
+    settings = campaign.SimulateSettings(runs=4, seed=5, **QUICK)
+    tip = campaign.simulated_tip(settings)
+    parallel = campaign.run(settings, tip)
+    monkeypatch.setattr(campaign.os, "cpu_count", lambda: 1)
+    sequential = campaign.run(settings, tip)
     assert records(parallel) == records(sequential)
     assert [r.run for r in parallel.results[0].runs] == [0, 1, 2, 3]
     assert parallel.results[0].showcase.run == 0
 
 
 def test_one_shard_is_the_plain_batched_run_with_the_users_seed():
-    settings = job.SimulateSettings(runs=3, seed=2, shards=1, **QUICK)
-    tip = job.simulated_tip(settings)
+    settings = campaign.SimulateSettings(runs=3, seed=2, shards=1, **QUICK)
+    tip = campaign.simulated_tip(settings)
     direct = simulate_variant("both", TipBatch.of(SimulatedTip(strength=2.5), 3), max_episodes=5, seed=2)
-    assert records(job.run(settings, tip))[0] == [(r.run, r.n, r.episode_lengths, r.ruptures) for r in direct.runs]
+    assert records(campaign.run(settings, tip))[0] == [(r.run, r.n, r.episode_lengths, r.ruptures) for r in direct.runs]
 
 
 def test_the_kept_pretrained_agent_is_the_earliest_success_whatever_order_shards_report_in():
@@ -67,9 +67,9 @@ def test_paper_target_setting_reaches_every_shards_agents(monkeypatch):
         return simulate_variant(*args, base_config=base_config, **kwargs)
 
     monkeypatch.setattr(shards_module, "simulate_variant", recording)
-    monkeypatch.setattr(job.os, "cpu_count", lambda: 1)  # in this process, where the recorder is
+    monkeypatch.setattr(campaign.os, "cpu_count", lambda: 1)  # in this process, where the recorder is
     for bounded in (False, True):
-        settings = job.SimulateSettings(runs=2, seed=3, shards=2, bounded_target=bounded, **QUICK)
-        outcome = job.run(settings, job.simulated_tip(settings))
+        settings = campaign.SimulateSettings(runs=2, seed=3, shards=2, bounded_target=bounded, **QUICK)
+        outcome = campaign.run(settings, campaign.simulated_tip(settings))
         assert outcome.settings.as_dict()["bounded_target"] is bounded
     assert seen == [False, False, True, True]

@@ -3,7 +3,7 @@
 import pytest
 
 from nanofab_cli.agent import VARIANTS, AgentConfig
-from nanofab_cli.simulation import capacity, job
+from nanofab_cli.benchmark import campaign, capacity
 
 
 def plan(runs, **kw):
@@ -38,10 +38,10 @@ def test_too_many_runs_are_refused_naming_the_memory_and_the_limit():
 
 def test_simulate_settings_check_the_memory_only_when_asked(monkeypatch):
     monkeypatch.setattr(capacity, "available_memory_bytes", lambda: 2**30)
-    settings = job.SimulateSettings(runs=10**6)  # constructing settings does not depend on the machine
+    settings = campaign.SimulateSettings(runs=10**6)  # constructing settings does not depend on the machine
     with pytest.raises(ValueError, match="1 GB are available"):
         settings.check_capacity()
-    job.SimulateSettings(runs=10).check_capacity()
+    campaign.SimulateSettings(runs=10).check_capacity()
 
 
 def test_runs_per_shard_are_bounded_by_the_run_tag_of_the_lattice_keys(monkeypatch):
@@ -49,13 +49,13 @@ def test_runs_per_shard_are_bounded_by_the_run_tag_of_the_lattice_keys(monkeypat
 
     monkeypatch.setattr(capacity, "available_memory_bytes", lambda: 2**50)
     with pytest.raises(ValueError, match="runs per shard"):
-        job.SimulateSettings(runs=job.MAX_RUNS_PER_SHARD + 1, shards=1).check_capacity()
-    job.SimulateSettings(runs=job.MAX_RUNS_PER_SHARD, shards=1).check_capacity()
+        campaign.SimulateSettings(runs=campaign.MAX_RUNS_PER_SHARD + 1, shards=1).check_capacity()
+    campaign.SimulateSettings(runs=campaign.MAX_RUNS_PER_SHARD, shards=1).check_capacity()
     import torch
 
     # the last row still gets its own, non-negative tag; one more would not
-    row, _ = lattice.split_key(lattice.key(torch.zeros(1, 3, dtype=torch.long), torch.tensor([job.MAX_RUNS_PER_SHARD - 1])))
-    assert int(row) == job.MAX_RUNS_PER_SHARD - 1
-    row, _ = lattice.split_key(lattice.key(torch.zeros(1, 3, dtype=torch.long), torch.tensor([job.MAX_RUNS_PER_SHARD])))
-    assert int(row) != job.MAX_RUNS_PER_SHARD
+    row, _ = lattice.split_key(lattice.key(torch.zeros(1, 3, dtype=torch.long), torch.tensor([campaign.MAX_RUNS_PER_SHARD - 1])))
+    assert int(row) == campaign.MAX_RUNS_PER_SHARD - 1
+    row, _ = lattice.split_key(lattice.key(torch.zeros(1, 3, dtype=torch.long), torch.tensor([campaign.MAX_RUNS_PER_SHARD])))
+    assert int(row) != campaign.MAX_RUNS_PER_SHARD
 

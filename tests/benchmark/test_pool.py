@@ -9,8 +9,8 @@ import time
 import pytest
 
 from drivers.simulated.tip import SimulatedTip
-from nanofab_cli.simulation.pool import LocalPool, StopOnSignal
-from nanofab_cli.simulation.shards import InProcess, ShardTask
+from nanofab_cli.benchmark.pool import LocalPool, StopOnSignal
+from nanofab_cli.benchmark.shards import InProcess, ShardTask
 
 
 def test_the_pool_computes_the_same_results_as_this_process():
@@ -32,7 +32,7 @@ def test_the_pool_computes_the_same_results_as_this_process():
 
 _WORKER = """
 import os, sys, time
-from nanofab_cli.simulation import pool
+from nanofab_cli.benchmark import pool
 if {only_polling}:
     sys.platform = "not-linux"  # no prctl: the orphan check alone
 else:
@@ -81,6 +81,6 @@ def test_a_worker_ends_within_a_second_or_two_of_its_parents_sigkill(only_pollin
 
 
 def test_a_worker_whose_parent_is_already_gone_exits_at_once():
-    code = subprocess.run([sys.executable, "-c", "from nanofab_cli.simulation import pool; pool._die_with_parent(-1); "
+    code = subprocess.run([sys.executable, "-c", "from nanofab_cli.benchmark import pool; pool._die_with_parent(-1); "
                            "print('still here')"], capture_output=True, text=True, timeout=60)
     assert code.returncode == 1 and code.stdout == ""

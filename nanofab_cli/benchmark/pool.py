@@ -14,8 +14,8 @@ import time
 from typing import Callable, Iterator, Sequence
 
 from drivers.signals import Stopped
-from nanofab_cli.simulation.runner import Progress, VariantResult
-from nanofab_cli.simulation.shards import ShardTask, run_shard
+from nanofab_cli.benchmark.runner import Progress, VariantResult
+from nanofab_cli.benchmark.shards import ShardTask, run_shard
 
 _UPDATES = None  # in a worker process: the queue its progress goes to
 

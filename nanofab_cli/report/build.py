@@ -1,4 +1,4 @@
-"""The `report` job: a source in, statistics out, and the figures written to a folder on request."""
+"""Building the report (the `report` command's work): a source in, statistics out, and the figures written to a folder on request."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ from typing import Any, Callable, Sequence
 
 from nanofab_cli.agent import kinds
 from nanofab_cli.files import unwritable_reason
-from nanofab_cli.report.groups import ReportError, ReportStatistics, Showcase
+from nanofab_cli.report.groups import ReportError, ReportStatistics, ShowcaseSnapshots
 from nanofab_cli.report.sources import load, resolve
 
 FIGURE_NAMES = {
@@ -21,7 +21,7 @@ FIGURE_NAMES = {
 }
 
 
-def _value_function(showcase: Showcase):
+def _value_function(showcase: ShowcaseSnapshots):
     """Fig. 2C: the Q-agent's state value V on the trajectory's plane after each snapshot episode."""
     from nanofab_cli.report import maps
     from nanofab_cli.report.value import value_plane  # torch: only when this figure is drawn
@@ -29,11 +29,11 @@ def _value_function(showcase: Showcase):
     return maps.value_figure(value_plane(showcase))
 
 
-SNAPSHOT_FIGURES: dict[str, Callable[[Showcase], Any]] = {"value_function": _value_function}
+SNAPSHOT_FIGURES: dict[str, Callable[[ShowcaseSnapshots], Any]] = {"value_function": _value_function}
 """The figures of an agent's snapshots, by the name its kind gives (kinds.AgentKind.figure; a FIGURE_NAMES key)."""
 
 
-def snapshot_figure(showcase: Showcase) -> tuple[str | None, str | None]:
+def snapshot_figure(showcase: ShowcaseSnapshots) -> tuple[str | None, str | None]:
     """The figure (a FIGURE_NAMES key) that draws the showcase's snapshots, chosen by its agent's kind;
     or None and a note saying why none is drawn."""
     try:

@@ -3,8 +3,8 @@
 import pickle
 
 from drivers.simulated.tip import SimulatedTip
-from nanofab_cli.simulation import job
-from nanofab_cli.simulation.shards import InProcess, Shard, ShardTask, merge, run_shard
+from nanofab_cli.benchmark import campaign
+from nanofab_cli.benchmark.shards import InProcess, Shard, ShardTask, merge, run_shard
 
 TASK = ShardTask("both", (1, 4, 7), seed=21, max_episodes=4, bounded_target=True, tip=SimulatedTip(strength=2.0))
 
@@ -35,10 +35,10 @@ def test_a_different_seed_or_tip_is_a_different_task():
 
 
 def test_the_settings_become_one_task_per_shard_covering_every_run_once():
-    settings = job.SimulateSettings(runs=7, agent="all", shards=3, seed=5, max_episodes=9, bounded_target=False)
+    settings = campaign.SimulateSettings(runs=7, agent="all", shards=3, seed=5, max_episodes=9, bounded_target=False)
     tip = SimulatedTip(strength=1.3)
-    tasks = job.shard_tasks(settings, tip)
-    assert [(t.variant, t.seed) for t in tasks] == [(s.variant, s.seed(5)) for s in job.shards_of(settings)]
+    tasks = campaign.shard_tasks(settings, tip)
+    assert [(t.variant, t.seed) for t in tasks] == [(s.variant, s.seed(5)) for s in campaign.shards_of(settings)]
     for variant in settings.variants:
         assert sorted(run for t in tasks if t.variant == variant for run in t.runs) == list(range(7))
     assert all(t.max_episodes == 9 and t.bounded_target is False and t.tip == tip for t in tasks)

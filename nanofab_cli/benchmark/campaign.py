@@ -1,4 +1,6 @@
-"""The `simulate` job: settings in, each agent variant's runs as shard tasks handed to an executor, results out.
+"""A benchmark campaign, the `simulate` command's work: settings in, shard tasks to an executor, results out.
+
+Each agent variant's runs are split into shard tasks and handed to an executor.
 
 The settings are checked where they enter (`SimulateSettings`); the tip they describe is built once
 (`simulated_tip`); the runs of every variant become shard tasks (`shard_tasks`, see `shards.py`), which
@@ -20,11 +22,11 @@ from drivers.signals import stop_signals
 from drivers.simulated.tip import SimulatedTip
 from nanofab_cli.agent import VARIANTS
 from nanofab_cli.files import nearest_existing, write_test_problem
-from nanofab_cli.simulation import capacity
-from nanofab_cli.simulation.pool import LocalPool, StopOnSignal
-from nanofab_cli.simulation.results import episode_statistics, results_document, write_json_atomically
-from nanofab_cli.simulation.runner import Progress, VariantResult
-from nanofab_cli.simulation.shards import Executor, InProcess, Shard, ShardTask, merge
+from nanofab_cli.benchmark import capacity
+from nanofab_cli.benchmark.pool import LocalPool, StopOnSignal
+from nanofab_cli.benchmark.results import episode_statistics, results_document, write_json_atomically
+from nanofab_cli.benchmark.runner import Progress, VariantResult
+from nanofab_cli.benchmark.shards import Executor, InProcess, Shard, ShardTask, merge
 
 MAX_RUNS_PER_SHARD = 2**15
 """The environment model tags each lattice key with its run's row in 15 bits (`agent.lattice.key`)."""
@@ -180,7 +182,7 @@ def run(
     Any stop signal (Ctrl-C, SIGTERM, SIGHUP, SIGQUIT) while the runs are computed stops them, the
     worker processes with them, and raises drivers.signals.Stopped: nothing is written.
     """
-    from nanofab_cli.simulation.pretrained import FirstSuccess, save_agent
+    from nanofab_cli.benchmark.pretrained import FirstSuccess, save_agent
 
     started = time.perf_counter()
     outcome = SimulationOutcome(settings)

@@ -18,7 +18,7 @@ import numpy as np
 from nanofab_cli.files import write_atomically
 
 if TYPE_CHECKING:  # the runner imports torch; reading a results file does not need it
-    from nanofab_cli.simulation.runner import VariantResult
+    from nanofab_cli.benchmark.runner import VariantResult
 
 SCHEMA = "nanofab.simulate/1"
 

@@ -16,7 +16,7 @@ from typing import Callable, Protocol, Sequence
 
 from drivers.simulated.tip import SimulatedTip, TipBatch
 from nanofab_cli.agent import Agent, AgentConfig
-from nanofab_cli.simulation.runner import Progress, VariantResult, simulate_variant
+from nanofab_cli.benchmark.runner import Progress, VariantResult, simulate_variant
 
 
 @dataclass(frozen=True)

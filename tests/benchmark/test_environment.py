@@ -7,7 +7,7 @@ import torch
 from drivers import task
 from drivers.simulated.corridor import builtin_trajectory, rotate_about_z
 from drivers.simulated.tip import SimulatedTip, TipBatch
-from nanofab_cli.simulation.environment import LiftingEnvironment
+from nanofab_cli.benchmark.environment import LiftingEnvironment
 
 UP, UP_PLUS_X, UP_MINUS_X = (task.ACTION_NAMES.index(name) for name in ("up", "up+x", "up-x"))
 

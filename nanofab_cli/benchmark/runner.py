@@ -17,7 +17,7 @@ import torch
 from drivers.simulated.tip import TipBatch
 from nanofab_cli.agent import AgentConfig, kinds, lattice
 from nanofab_cli.agent.interface import LiftingAgent
-from nanofab_cli.simulation.environment import LiftingEnvironment
+from nanofab_cli.benchmark.environment import LiftingEnvironment
 
 # Value-function snapshots of the showcase run (for the report's Fig. 2C) after these episodes.
 SNAPSHOT_EPISODES = (1, 2, 5, 10, 20, 40)
@@ -36,8 +36,9 @@ class RunRecord:
 
 
 @dataclass
-class Showcase:
-    """Every trajectory of one run and its network after chosen episodes (bounded: one run per variant)."""
+class ShowcaseRun:
+    """The showcase run of a shard: every trajectory of one run and its agent's snapshots after chosen episodes
+    (bounded: one run per variant). The report reads it as `report.groups.ShowcaseSnapshots`."""
 
     run: int = 0
     trajectories: list[list[list[float]]] = field(default_factory=list)
@@ -48,7 +49,7 @@ class Showcase:
 class VariantResult:
     variant: str
     runs: list[RunRecord]
-    showcase: Showcase
+    showcase: ShowcaseRun
     wall_time_s: float
 
 
@@ -96,7 +97,7 @@ def run_episode(environment: LiftingEnvironment, agent: LiftingAgent) -> Episode
 
 
 def _record(episode_number: int, episode: Episode, run_ids: list[int], records: list[RunRecord],
-            showcase: Showcase) -> None:
+            showcase: ShowcaseRun) -> None:
     """Each run's record of the episode: its length, where it ruptured or its successful path; the showcase's path."""
     for row, run in enumerate(run_ids):
         record = records[run]
@@ -125,7 +126,7 @@ def simulate_variant(
     """Advance one agent of a variant per run of `tips` together, until each succeeds or reaches max_episodes.
 
     Run i lifts with tips.tips[i]; a run leaves the batch when it succeeds. It computes on torch's current
-    threads; `simulate` runs it on one (see `job.RUN_SHARDS`), so that the results do not depend on how
+    threads; `simulate` runs it on one (see `campaign.RUN_SHARDS`), so that the results do not depend on how
     threaded kernels split their sums.
     """
     started = time.perf_counter()
@@ -133,7 +134,7 @@ def simulate_variant(
     agent = kinds.of_variant(variant).create(variant, runs, seed=seed, base=base_config)
     environment = LiftingEnvironment(tips)
     records = [RunRecord(run=i) for i in range(runs)]
-    showcase = Showcase(run=0)
+    showcase = ShowcaseRun(run=0)
     run_ids = torch.arange(runs)  # the run behind each row of the agent's batch and the environment's
     finished = 0
     for episode in range(1, max_episodes + 1):

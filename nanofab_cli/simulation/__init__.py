@@ -1,1 +1,0 @@
-"""Many simulated runs of the lifting agent at once (the `simulate` job)."""
