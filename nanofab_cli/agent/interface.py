@@ -1,8 +1,8 @@
 """What every kind of lifting agent is to the code that drives it: the `LiftingAgent` Protocol.
 
-Three callers drive agents: the batched simulation (`simulation/runner.py`, many runs at once), the
+Three callers drive agents: the agent benchmark (`benchmark/runner.py`, many runs at once), the
 lift engine (`episode/engine.py`, one microscope: a batch of one run) with the session that hands it
-a starting memory (`episode/session.py`), and the pretrained loader (`simulation/pretrained.py`).
+a starting memory (`episode/session.py`), and the pretrained loader (`benchmark/pretrained.py`).
 They use an agent only through the members below, so that a second kind of agent (its own
 arrays, its own way of choosing) is driven as the paper's Q-agent is, without their knowing which
 they have.

@@ -6,7 +6,7 @@ every run in an episode by its action, and the task (`drivers/task.py`) decides 
 the corridor of the run's tip (`drivers/simulated/tip.py`): a rupture or a success ends the run's
 episode and leaves its tip where the episode ended; `select` keeps some runs and drops the others.
 
-It knows no agent and keeps no records: the runner (`simulation/runner.py`) drives it and does its own
+It knows no agent and keeps no records: the runner (`benchmark/runner.py`) drives it and does its own
 bookkeeping. A Gymnasium environment would wrap it with runs = 1 (positions and rewards as numpy).
 Positions are lattice indices, (runs, 3) int64 tensors; rows are runs, in the order of the tips.
 """

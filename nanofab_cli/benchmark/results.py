@@ -15,6 +15,7 @@ from typing import TYPE_CHECKING, Any, Sequence
 
 import numpy as np
 
+from nanofab_cli.agent import kinds
 from nanofab_cli.files import write_atomically
 
 if TYPE_CHECKING:  # the runner imports torch; reading a results file does not need it
@@ -62,6 +63,7 @@ def results_document(results: list[VariantResult], settings: dict[str, Any]) -> 
         "variants": [
             {
                 "variant": r.variant,
+                "agent_kind": kinds.of_variant(r.variant).name,  # the report draws the showcase by it
                 "wall_time_s": round(r.wall_time_s, 3),
                 "statistics": episode_statistics([run.n for run in r.runs]),
                 "runs": [asdict(run) for run in r.runs],

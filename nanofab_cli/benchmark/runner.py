@@ -1,6 +1,6 @@
 """Run many independent agents against the synthetic task, all as one batched computation.
 
-The runner drives the batched lifting environment (`simulation/environment.py`) with one agent per run,
+The runner drives the batched lifting environment (`benchmark/environment.py`) with one agent per run,
 episode after episode: the episode loop (act, step, observe) is `run_episode`; around it the runner keeps
 its bookkeeping (each run's record, the showcase run, progress) and trains the agents between episodes.
 """

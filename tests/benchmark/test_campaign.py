@@ -73,3 +73,15 @@ def test_paper_target_setting_reaches_every_shards_agents(monkeypatch):
         outcome = campaign.run(settings, campaign.simulated_tip(settings))
         assert outcome.settings.as_dict()["bounded_target"] is bounded
     assert seen == [False, False, True, True]
+
+
+def test_the_results_name_each_variants_agent_kind_and_the_report_draws_its_figure_by_it():
+    from nanofab_cli.agent import kinds
+    from nanofab_cli.report.sources import simulate_groups
+
+    outcome = campaign.run(campaign.SimulateSettings(runs=2, agent="baseline", **QUICK), SimulatedTip(strength=2.5))
+    document = outcome.document()
+    assert [v["agent_kind"] for v in document["variants"]] == [kinds.of_variant("baseline").name]
+    document["variants"][0]["agent_kind"] = "some-other-kind"
+    _, showcase = simulate_groups(document)
+    assert showcase.kind == "some-other-kind"  # read from the file, not implied by the variant's name
