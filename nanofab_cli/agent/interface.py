@@ -45,9 +45,12 @@ class LiftingAgent(Protocol):
     """(runs,) episodes of experience of each run: after episode k, train uses k."""
 
     @classmethod
-    def create(cls, variant: str, runs: int, seed: int = 0, base: Any = None) -> LiftingAgent:
-        """A new agent of `runs` runs of one of its kind's variants, seeded; `base` is its kind's
-        configuration to start from (None: the kind's defaults)."""
+    def create(cls, variant: str, runs: int, seed: int = 0, options: Mapping[str, Any] | None = None) -> LiftingAgent:
+        """A new agent of `runs` runs of one of its kind's variants, seeded.
+
+        `options` are named settings of the kind's configuration that a benchmark may set (the
+        Q-agent's: any AgentConfig field, such as bounded_target); a kind refuses one it does not have
+        with a ValueError naming it. The code that drives agents passes them on without knowing them."""
 
     @classmethod
     def from_state_dict(cls, state: dict[str, Any]) -> LiftingAgent:

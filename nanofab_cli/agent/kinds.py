@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import importlib
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Mapping
 
 from nanofab_cli.agent.config import VARIANTS as Q_NETWORK_VARIANTS
 
@@ -55,9 +55,10 @@ class AgentKind:
         """Its agent class (imported now: it loads torch)."""
         return _resolve(self.agent_class)
 
-    def create(self, variant: str | None = None, runs: int = 1, seed: int = 0, base: Any = None) -> LiftingAgent:
-        """A new agent of `runs` runs of `variant` (default: the kind's default), seeded, from the base configuration."""
-        return self.agent_type().create(variant or self.default_variant, runs, seed=seed, base=base)
+    def create(self, variant: str | None = None, runs: int = 1, seed: int = 0,
+               options: Mapping[str, Any] | None = None) -> LiftingAgent:
+        """A new agent of `runs` runs of `variant` (default: the kind's default), seeded, with the kind's `options`."""
+        return self.agent_type().create(variant or self.default_variant, runs, seed=seed, options=options)
 
     def from_state(self, state: dict[str, Any]) -> LiftingAgent:
         """The agent whose state_dict `state` is (a tip's memory, a pretrained agent)."""

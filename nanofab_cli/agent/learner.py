@@ -8,7 +8,8 @@ It satisfies interface.LiftingAgent, which is all the simulation, the lift engin
 
 from __future__ import annotations
 
-from dataclasses import asdict
+from dataclasses import asdict, replace
+from typing import Any, Mapping
 
 import torch
 
@@ -36,8 +37,17 @@ class Agent:
         self.train_steps = torch.zeros(runs, dtype=torch.long)
 
     @classmethod
-    def create(cls, variant: str, runs: int, seed: int = 0, base: AgentConfig | None = None) -> "Agent":
-        """A new agent of one of the four variants of Fig. 2D (config.VARIANTS), from `base` (default: the paper's)."""
+    def create(cls, variant: str, runs: int, seed: int = 0, options: Mapping[str, Any] | None = None,
+               base: AgentConfig | None = None) -> "Agent":
+        """A new agent of one of the four variants of Fig. 2D (config.VARIANTS), from `base` (default: the
+        paper's) with `options` (AgentConfig fields by name, e.g. bounded_target) set on it."""
+        base = base or AgentConfig()
+        if options:
+            unknown = sorted(set(options) - set(AgentConfig.__dataclass_fields__))
+            if unknown:
+                raise ValueError(f"{unknown[0]}: not a setting of the {cls.kind} agent "
+                                 f"(its settings are the fields of AgentConfig)")
+            base = replace(base, **options)
         return cls(variant_config(variant, base), runs, seed=seed)
 
     @property

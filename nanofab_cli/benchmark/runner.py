@@ -9,13 +9,13 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
-from typing import Callable, NamedTuple
+from typing import Any, Callable, Mapping, NamedTuple
 
 import numpy as np
 import torch
 
 from drivers.simulated.tip import TipBatch
-from nanofab_cli.agent import AgentConfig, kinds, lattice
+from nanofab_cli.agent import kinds, lattice
 from nanofab_cli.agent.interface import LiftingAgent
 from nanofab_cli.benchmark.environment import LiftingEnvironment
 
@@ -119,7 +119,7 @@ def simulate_variant(
     tips: TipBatch,
     max_episodes: int = 150,
     seed: int = 0,
-    base_config: AgentConfig | None = None,
+    agent_options: Mapping[str, Any] | None = None,
     on_progress: Callable[[Progress], None] | None = None,
     on_success: Callable[[int, LiftingAgent], None] | None = None,
 ) -> VariantResult:
@@ -131,7 +131,7 @@ def simulate_variant(
     """
     started = time.perf_counter()
     runs = len(tips)
-    agent = kinds.of_variant(variant).create(variant, runs, seed=seed, base=base_config)
+    agent = kinds.of_variant(variant).create(variant, runs, seed=seed, options=agent_options)
     environment = LiftingEnvironment(tips)
     records = [RunRecord(run=i) for i in range(runs)]
     showcase = ShowcaseRun(run=0)

@@ -12,10 +12,10 @@ a variant back together.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Callable, Protocol, Sequence
+from typing import Any, Callable, Protocol, Sequence
 
 from drivers.simulated.tip import SimulatedTip, TipBatch
-from nanofab_cli.agent import Agent, AgentConfig
+from nanofab_cli.agent.interface import LiftingAgent
 from nanofab_cli.benchmark.runner import Progress, VariantResult, simulate_variant
 
 
@@ -55,13 +55,17 @@ class ShardTask:
     tip: SimulatedTip
     """The tip every run of the shard lifts with."""
 
+    def agent_options(self) -> dict[str, Any]:
+        """The settings of the agents' configuration the task sets (passed on to their kind, which knows them)."""
+        return {"bounded_target": self.bounded_target}
+
     def tips(self) -> TipBatch:
         """The tip of each of the shard's runs, in the order of `runs`."""
         return TipBatch.of(self.tip, len(self.runs))
 
 
 def run_shard(task: ShardTask, on_progress: Callable[[Progress], None] | None = None,
-              on_success: Callable[[int, Agent], None] | None = None) -> VariantResult:
+              on_success: Callable[[int, LiftingAgent], None] | None = None) -> VariantResult:
     """Compute one shard, single-threaded; its records carry the global run numbers (`on_success` gets them too)."""
     import torch
 
@@ -71,7 +75,7 @@ def run_shard(task: ShardTask, on_progress: Callable[[Progress], None] | None = 
         runs = task.runs
         success = None if on_success is None else (lambda row, agent: on_success(runs[row], agent))
         result = simulate_variant(task.variant, task.tips(), task.max_episodes, task.seed,
-                                  base_config=AgentConfig(bounded_target=task.bounded_target),
+                                  agent_options=task.agent_options(),
                                   on_progress=on_progress, on_success=success)
     finally:
         torch.set_num_threads(threads)
@@ -104,7 +108,7 @@ class InProcess:
     With `on_success`, each run's agent is given to it as the run succeeds (for `--save-agent`).
     """
 
-    def __init__(self, on_success: Callable[[int, Agent], None] | None = None):
+    def __init__(self, on_success: Callable[[int, LiftingAgent], None] | None = None):
         self.on_success = on_success
 
     def run(self, tasks: Sequence[ShardTask], on_progress: Callable[[int, Progress], None]) -> list[VariantResult]:

@@ -226,3 +226,11 @@ def test_snapshot_is_the_runs_live_network_as_plain_numbers():
     assert isinstance(snapshot, list) and len(snapshot) == network.N_PARAMS
     assert all(isinstance(v, float) for v in snapshot)
     assert torch.equal(torch.tensor(snapshot), agent.params[1])
+
+
+def test_options_set_fields_of_the_configuration_and_an_unknown_one_is_refused_by_name():
+    agent = Agent.create("both", runs=1, options={"bounded_target": False, "gamma": 0.9})
+    assert agent.config.bounded_target is False and agent.config.gamma == 0.9
+    assert agent.config.T_train == AgentConfig().T_train  # the variant's own settings still apply
+    with pytest.raises(ValueError, match="bounded_targt: not a setting of the q-network agent"):
+        Agent.create("both", runs=1, options={"bounded_targt": False})

@@ -7,7 +7,7 @@ least (ties at random). It has its own arrays (tally.npz), its own configuration
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, Mapping
 
 import numpy as np
 import torch
@@ -31,9 +31,11 @@ class TallyAgent:
         self.episodes = torch.zeros(runs, dtype=torch.long)
 
     @classmethod
-    def create(cls, variant: str, runs: int, seed: int = 0, base: Any = None) -> "TallyAgent":
+    def create(cls, variant: str, runs: int, seed: int = 0, options: Mapping[str, Any] | None = None) -> "TallyAgent":
         if variant != "tally":
             raise ValueError(f"unknown variant {variant!r} of the tally agent")
+        if options:
+            raise ValueError(f"{sorted(options)[0]}: not a setting of the tally agent (it has none)")
         return cls(runs, seed)
 
     @classmethod

@@ -62,9 +62,9 @@ def test_the_kept_pretrained_agent_is_the_earliest_success_whatever_order_shards
 def test_paper_target_setting_reaches_every_shards_agents(monkeypatch):
     seen = []
 
-    def recording(*args, base_config=None, **kwargs):
-        seen.append(base_config.bounded_target)
-        return simulate_variant(*args, base_config=base_config, **kwargs)
+    def recording(*args, agent_options=None, **kwargs):
+        seen.append(agent_options["bounded_target"])
+        return simulate_variant(*args, agent_options=agent_options, **kwargs)
 
     monkeypatch.setattr(shards_module, "simulate_variant", recording)
     monkeypatch.setattr(campaign.os, "cpu_count", lambda: 1)  # in this process, where the recorder is
