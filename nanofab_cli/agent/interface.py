@@ -1,8 +1,8 @@
 """What every kind of lifting agent is to the code that drives it: the `LiftingAgent` Protocol.
 
-Three callers drive agents: the batched simulation (`simulation/runner.py`, many runs at once), the
+Three callers drive agents: the agent benchmark (`benchmark/runner.py`, many runs at once), the
 lift engine (`episode/engine.py`, one microscope: a batch of one run) with the session that hands it
-a starting memory (`episode/session.py`), and the pretrained loader (`simulation/pretrained.py`).
+a starting memory (`episode/session.py`), and the pretrained loader (`benchmark/pretrained.py`).
 They use an agent only through the members below, so that a second kind of agent (its own
 arrays, its own way of choosing) is driven as the paper's Q-agent is, without their knowing which
 they have.
@@ -45,9 +45,12 @@ class LiftingAgent(Protocol):
     """(runs,) episodes of experience of each run: after episode k, train uses k."""
 
     @classmethod
-    def create(cls, variant: str, runs: int, seed: int = 0, base: Any = None) -> LiftingAgent:
-        """A new agent of `runs` runs of one of its kind's variants, seeded; `base` is its kind's
-        configuration to start from (None: the kind's defaults)."""
+    def create(cls, variant: str, runs: int, seed: int = 0, options: Mapping[str, Any] | None = None) -> LiftingAgent:
+        """A new agent of `runs` runs of one of its kind's variants, seeded.
+
+        `options` are named settings of the kind's configuration that a benchmark may set (the
+        Q-agent's: any AgentConfig field, such as bounded_target); a kind refuses one it does not have
+        with a ValueError naming it. The code that drives agents passes them on without knowing them."""
 
     @classmethod
     def from_state_dict(cls, state: dict[str, Any]) -> LiftingAgent:

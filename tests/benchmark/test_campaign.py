@@ -1,0 +1,87 @@
+"""The simulate job: runs split into shards, computed in parallel or not, with the same results."""
+
+import torch
+
+from drivers.simulated.tip import SimulatedTip, TipBatch
+from nanofab_cli.agent import Agent, AgentConfig
+from nanofab_cli.benchmark import campaign
+from nanofab_cli.benchmark import shards as shards_module
+from nanofab_cli.benchmark.pretrained import FirstSuccess
+from nanofab_cli.benchmark.runner import simulate_variant
+
+QUICK = dict(tip_strength=2.5, max_episodes=5)
+
+
+def records(outcome):
+    return [[(r.run, r.n, r.episode_lengths, r.ruptures) for r in v.runs] for v in outcome.results]
+
+
+def test_every_run_is_in_exactly_one_shard():
+    settings = campaign.SimulateSettings(runs=7, agent="all", shards=3)
+    shards = campaign.shards_of(settings)
+    assert len(shards) == 4 * 3
+    for variant in settings.variants:
+        ids = sorted(i for s in shards if s.variant == variant for i in s.run_ids(7))
+        assert ids == list(range(7))
+    assert len({s.seed(0) for s in shards if s.variant == "both"}) == 3  # each shard its own random stream
+    assert campaign.shards_of(campaign.SimulateSettings(runs=1, shards=4)) == [campaign.Shard("both", 0, 1)]
+
+
+def test_results_do_not_depend_on_the_cores_that_computed_them(monkeypatch):
+    settings = campaign.SimulateSettings(runs=4, seed=5, **QUICK)
+    tip = campaign.simulated_tip(settings)
+    parallel = campaign.run(settings, tip)
+    monkeypatch.setattr(campaign.os, "cpu_count", lambda: 1)
+    sequential = campaign.run(settings, tip)
+    assert records(parallel) == records(sequential)
+    assert [r.run for r in parallel.results[0].runs] == [0, 1, 2, 3]
+    assert parallel.results[0].showcase.run == 0
+
+
+def test_one_shard_is_the_plain_batched_run_with_the_users_seed():
+    settings = campaign.SimulateSettings(runs=3, seed=2, shards=1, **QUICK)
+    tip = campaign.simulated_tip(settings)
+    direct = simulate_variant("both", TipBatch.of(SimulatedTip(strength=2.5), 3), max_episodes=5, seed=2)
+    assert records(campaign.run(settings, tip))[0] == [(r.run, r.n, r.episode_lengths, r.ruptures) for r in direct.runs]
+
+
+def test_the_kept_pretrained_agent_is_the_earliest_success_whatever_order_shards_report_in():
+    def agent_after(episodes):
+        agent = Agent(AgentConfig(), 1)
+        agent.episodes = torch.tensor([episodes])
+        return agent
+
+    keeper = FirstSuccess()
+    keeper(4, agent_after(9))
+    keeper(1, agent_after(3))
+    keeper(0, agent_after(3))
+    keeper(2, agent_after(5))
+    assert keeper.run == 0 and int(keeper.agent.episodes[0]) == 3
+
+
+def test_paper_target_setting_reaches_every_shards_agents(monkeypatch):
+    seen = []
+
+    def recording(*args, agent_options=None, **kwargs):
+        seen.append(agent_options["bounded_target"])
+        return simulate_variant(*args, agent_options=agent_options, **kwargs)
+
+    monkeypatch.setattr(shards_module, "simulate_variant", recording)
+    monkeypatch.setattr(campaign.os, "cpu_count", lambda: 1)  # in this process, where the recorder is
+    for bounded in (False, True):
+        settings = campaign.SimulateSettings(runs=2, seed=3, shards=2, bounded_target=bounded, **QUICK)
+        outcome = campaign.run(settings, campaign.simulated_tip(settings))
+        assert outcome.settings.as_dict()["bounded_target"] is bounded
+    assert seen == [False, False, True, True]
+
+
+def test_the_results_name_each_variants_agent_kind_and_the_report_draws_its_figure_by_it():
+    from nanofab_cli.agent import kinds
+    from nanofab_cli.report.sources import simulate_groups
+
+    outcome = campaign.run(campaign.SimulateSettings(runs=2, agent="baseline", **QUICK), SimulatedTip(strength=2.5))
+    document = outcome.document()
+    assert [v["agent_kind"] for v in document["variants"]] == [kinds.of_variant("baseline").name]
+    document["variants"][0]["agent_kind"] = "some-other-kind"
+    _, showcase = simulate_groups(document)
+    assert showcase.kind == "some-other-kind"  # read from the file, not implied by the variant's name
