@@ -38,6 +38,7 @@ import yaml
 
 from drivers import registry, sr570, yamlfile
 from drivers.errors import StationError
+from drivers.files import FileTooLargeError, NotRegularFileError, read_regular_file
 from drivers.registry import DmmDriver, SourceDriver, Templates
 from drivers.safety import ChannelLimits
 from drivers.units import Unit
@@ -170,14 +171,14 @@ def load_station(path: str | Path) -> StationConfig:
     """Read and check a station file; StationError lists every problem as `FILE: FIELD: reason`."""
     path = Path(path)
     try:
-        if not path.exists():
-            raise StationError([f"{path}: no such station file"])
-        if not path.is_file():  # a FIFO or a device would hang the read, or never end it
-            raise StationError([f"{path}: not a regular file; give the path of a station YAML file"])
-        if path.stat().st_size > FILE_MAX_BYTES:
-            raise StationError([f"{path}: {path.stat().st_size} bytes, too large for a station file "
-                                f"(at most {FILE_MAX_BYTES} bytes)"])
-        text = path.read_text()
+        text = read_regular_file(path, follow_links=True, max_bytes=FILE_MAX_BYTES).decode("utf-8")
+    except FileNotFoundError:
+        raise StationError([f"{path}: no such station file"]) from None
+    except NotRegularFileError:  # a FIFO or a device would hang the read, or never end it
+        raise StationError([f"{path}: not a regular file; give the path of a station YAML file"]) from None
+    except FileTooLargeError as exc:
+        raise StationError([f"{path}: {exc.size} bytes, too large for a station file "
+                            f"(at most {FILE_MAX_BYTES} bytes)"]) from None
     except (OSError, UnicodeDecodeError) as exc:
         raise StationError([f"{path}: cannot be read ({exc.__class__.__name__})"]) from None
     try:

@@ -1,5 +1,5 @@
-"""Writing files so that a crash never leaves half of one, reading them without following links, and
-refusing unwritable paths up front.
+"""Writing files so that a crash never leaves half of one, and refusing unwritable paths up front; reading a
+file is drivers/files.py's (re-exported here).
 
 Every OSError raised here names the file it was about (`exc.filename`), whichever call failed: a
 full disk shows itself at a write or an fsync, where the operating system does not say which file.
@@ -7,20 +7,14 @@ full disk shows itself at a write or an fsync, where the operating system does n
 
 from __future__ import annotations
 
-import errno
 import os
-import stat
 import tempfile
 from pathlib import Path
 
+from drivers.files import NotRegularFileError, named, read_regular_file  # the one reader (drivers/files.py)
 
-class NotRegularFileError(OSError):
-    """A path that should hold a file holds a folder, a FIFO, a device or a socket."""
-
-
-def _named(exc: OSError, path: Path | str) -> OSError:
-    """`exc` again, with `path` as its filename (and the same subclass: FileExistsError stays one)."""
-    return OSError(exc.errno, exc.strerror or str(exc), str(path))
+__all__ = ["NotRegularFileError", "read_regular_file", "write_durably", "write_atomically", "nearest_existing",
+           "write_test_problem", "unwritable_reason"]
 
 
 def _write_all(fd: int, data: bytes) -> None:
@@ -38,12 +32,12 @@ def write_durably(path: Path, data: bytes) -> None:
     try:
         fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_NOFOLLOW | os.O_CLOEXEC, 0o644)
     except OSError as exc:
-        raise _named(exc, path) from None
+        raise named(exc, path) from None
     try:
         _write_all(fd, data)
         os.fsync(fd)
     except OSError as exc:
-        raise _named(exc, path) from None
+        raise named(exc, path) from None
     finally:
         os.close(fd)
 
@@ -58,7 +52,7 @@ def write_atomically(path: Path, data: bytes) -> None:
         path.parent.mkdir(parents=True, exist_ok=True)
         fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
     except OSError as exc:
-        raise _named(exc, exc.filename or path.parent) from None
+        raise named(exc, exc.filename or path.parent) from None
     try:
         try:
             _write_all(fd, data)
@@ -68,36 +62,10 @@ def write_atomically(path: Path, data: bytes) -> None:
         os.replace(tmp, path)
     except OSError as exc:
         Path(tmp).unlink(missing_ok=True)
-        raise _named(exc, path) from None
+        raise named(exc, path) from None
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
-
-
-def read_regular_file(path: Path, follow_links: bool = False) -> bytes:
-    """The bytes of the regular file `path`, never through a symbolic link unless `follow_links`.
-
-    A link raises OSError(ELOOP); a folder, FIFO or device raises NotRegularFileError before anything
-    is read from it (a FIFO would wait for a writer for ever, /dev/zero never ends).
-    """
-    flags = os.O_RDONLY | os.O_NONBLOCK | os.O_CLOEXEC | (0 if follow_links else os.O_NOFOLLOW)
-    try:
-        fd = os.open(path, flags)
-    except OSError as exc:
-        raise _named(exc, path) from None
-    try:
-        if not stat.S_ISREG(os.fstat(fd).st_mode):
-            raise NotRegularFileError(errno.EINVAL, "not a regular file", str(path))
-        chunks = []
-        while chunk := os.read(fd, 1 << 20):
-            chunks.append(chunk)
-        return b"".join(chunks)
-    except NotRegularFileError:
-        raise
-    except OSError as exc:
-        raise _named(exc, path) from None
-    finally:
-        os.close(fd)
 
 
 def nearest_existing(path: Path) -> Path:

@@ -17,12 +17,12 @@ the simulated microscope alike ask it. numpy only.
 
 from __future__ import annotations
 
-import os
-import stat
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+
+from drivers.files import FileTooLargeError, NotRegularFileError, read_regular_file
 
 R_LOW_ANGSTROM = 0.75
 R_UP_ANGSTROM = 1.75
@@ -110,25 +110,17 @@ def load_trajectory(path: str | Path) -> np.ndarray:
 
 
 def _read_text(path: Path) -> str:
-    # O_NONBLOCK: opening a FIFO must not wait for a writer; fstat then refuses it, as any non-regular file.
     try:
-        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK)
+        data = read_regular_file(path, follow_links=True, max_bytes=MAX_TRAJECTORY_BYTES)
     except FileNotFoundError:
         raise TrajectoryError(f"{path}: no such trajectory file") from None
+    except NotRegularFileError:
+        raise TrajectoryError(f"{path}: not a regular file; give a text file of x y z columns") from None
+    except FileTooLargeError as exc:
+        raise TrajectoryError(f"{path}: {exc.size / 2**20:.0f} MB, more than a trajectory file may be "
+                              f"({MAX_TRAJECTORY_BYTES / 2**20:.0f} MB)") from None
     except OSError as exc:
         raise TrajectoryError(f"{path}: cannot be read ({exc.strerror or exc.__class__.__name__})") from None
-    try:
-        status = os.fstat(fd)
-        if not stat.S_ISREG(status.st_mode):
-            raise TrajectoryError(f"{path}: not a regular file; give a text file of x y z columns")
-        if status.st_size > MAX_TRAJECTORY_BYTES:
-            raise TrajectoryError(f"{path}: {status.st_size / 2**20:.0f} MB, more than a trajectory file may be "
-                                  f"({MAX_TRAJECTORY_BYTES / 2**20:.0f} MB)")
-        data = os.read(fd, MAX_TRAJECTORY_BYTES + 1)
-    except OSError as exc:
-        raise TrajectoryError(f"{path}: cannot be read ({exc.strerror or exc.__class__.__name__})") from None
-    finally:
-        os.close(fd)
     try:
         return data.decode("utf-8")
     except UnicodeDecodeError:

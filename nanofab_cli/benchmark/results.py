@@ -6,7 +6,6 @@ import json
 import math
 import os
 import platform
-import stat
 import tempfile
 from dataclasses import asdict
 from importlib import metadata
@@ -15,6 +14,7 @@ from typing import TYPE_CHECKING, Any, Sequence
 
 import numpy as np
 
+from drivers.files import FileTooLargeError, NotRegularFileError, read_regular_file
 from nanofab_cli.agent import kinds
 from nanofab_cli.files import write_atomically
 
@@ -118,26 +118,17 @@ def read_results(path: Path) -> dict[str, Any]:
 
 
 def _read_regular_file(path: Path) -> bytes:
-    # O_NONBLOCK: opening a FIFO must not wait for a writer; it is refused once fstat says what it is.
     try:
-        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK)
+        return read_regular_file(path, follow_links=True, max_bytes=MAX_RESULTS_BYTES)
     except FileNotFoundError:
         raise ResultsError(f"{path}: no such results file") from None
+    except NotRegularFileError:
+        raise ResultsError(f"{path}: not a regular file; give the results file of `nanofab simulate --out`") from None
+    except FileTooLargeError as exc:
+        raise ResultsError(f"{path}: {exc.size / 2**20:.0f} MB, more than a results file may be "
+                           f"({MAX_RESULTS_BYTES / 2**20:.0f} MB)") from None
     except OSError as exc:
         raise ResultsError(f"{path}: cannot be read ({exc.strerror or exc.__class__.__name__})") from None
-    try:
-        status = os.fstat(fd)
-        if not stat.S_ISREG(status.st_mode):
-            raise ResultsError(f"{path}: not a regular file; give the results file of `nanofab simulate --out`")
-        if status.st_size > MAX_RESULTS_BYTES:
-            raise ResultsError(f"{path}: {status.st_size / 2**20:.0f} MB, more than a results file may be "
-                               f"({MAX_RESULTS_BYTES / 2**20:.0f} MB)")
-        with os.fdopen(os.dup(fd), "rb") as f:  # a buffered read: os.read returns at most 2 GB at once
-            return f.read(MAX_RESULTS_BYTES + 1)
-    except OSError as exc:
-        raise ResultsError(f"{path}: cannot be read ({exc.strerror or exc.__class__.__name__})") from None
-    finally:
-        os.close(fd)
 
 
 def _parse(path: Path, data: bytes) -> Any:
