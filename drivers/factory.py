@@ -1,7 +1,7 @@
 """The only place that turns a station description into driver objects, simulated or real.
 
 Real instruments are opened by the drivers registered in drivers/registry.py; what is simulated, what
-is a dry run and what is a VISA connection is known here alone.
+is a dry run, what is a VISA connection and what is a serial link (an amplifier's) is known here alone.
 """
 
 from __future__ import annotations
@@ -20,8 +20,7 @@ from drivers.protocols import JunctionReadout, Positioner, SetpointSource
 from drivers.safety import Axis, ChannelLimits, OffsetEnvelope, PiezoPositioner
 from drivers.simulated.junction import SimulatedJunction, SimulatedReadout, SimulatedSource
 from drivers.simulated.tip import SimulatedTip
-from drivers.sr570 import SERIAL_SETTINGS, SR570
-from drivers.station import InstrumentConfig, SR570Config, StationConfig
+from drivers.station import FixedGain, InstrumentConfig, StationConfig
 from drivers.transport import DryRunTransport, SerialTransport, VisaTransport, check_identity, resource_manager
 
 log = logging.getLogger(__name__)
@@ -120,7 +119,8 @@ def open_instruments(
 ) -> ConnectedMicroscope:
     """Connect the station's instruments: sources -> OffsetEnvelope -> PiezoPositioner, DMM / gain -> readout.
 
-    Each instrument is opened by its registered driver, on a VISA transport (or a dry run's).
+    Each instrument is opened by its registered driver, on a VISA transport (or a dry run's); an amplifier
+    with a driver is set by it, on a serial link (or a dry run's), before the DMM is configured.
     """
     if audit_path is None and not dry_run:
         log.warning("no audit log: the commands sent to %s are not recorded", station.path)
@@ -166,22 +166,23 @@ def open_instruments(
 
         readout_config = station.readout
         amplifier = readout_config.amplifier
-        if isinstance(amplifier, SR570Config):
-            if dry_run:
-                link = DryRunTransport("amplifier", audit)
-            else:
-                link = SerialTransport("amplifier", amplifier.port, audit, **SERIAL_SETTINGS)
-            opened.append(link.close)
-            preamp = SR570(link, pause=sleep)
-            setting = preamp.configure(amplifier.sensitivity, amplifier.invert)
-            gain = setting.gain_volts_per_amp
-            amplifier_text = setting.describe()
-            settings["amplifier"] = {"driver": "sr570", "sensitivity": setting.sensitivity,
-                                     "invert": setting.invert, "commands": list(setting.commands)}
-        else:
+        if isinstance(amplifier, FixedGain):
             gain = amplifier.gain_volts_per_amp
             amplifier_text = f"fixed gain {gain:.3g} V/A"
             settings["amplifier"] = {"driver": None}
+        else:
+            amplifier_driver = registry.amplifier_of(amplifier)
+            if amplifier_driver is None:
+                raise TypeError(f"no amplifier driver is registered for a {type(amplifier).__name__}")
+            if dry_run:
+                link = DryRunTransport("amplifier", audit)
+            else:  # a serial device, or a pyserial URL (the virtual lab serves its SR570 at socket://)
+                link = SerialTransport("amplifier", amplifier.port, audit, **amplifier_driver.link)
+            opened.append(link.close)
+            setting = amplifier_driver.open(link, amplifier, sleep)
+            gain = setting.gain_volts_per_amp
+            amplifier_text = setting.describe()
+            settings["amplifier"] = {"driver": amplifier_driver.name, **amplifier_driver.record(setting)}
         settings["amplifier"]["gain_volts_per_amp"] = gain
 
         dmm_config = station.instruments[readout_config.dmm]

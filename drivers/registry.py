@@ -6,10 +6,15 @@ how to open it on a transport. `drivers/station.py` reads a station file by thes
 `drivers/factory.py` opens instruments by them, so adding a driver is a new module that declares
 `DRIVERS = (...)` plus its name in `DRIVER_MODULES`, touching neither.
 
+Sources and DMMs are VISA instruments, named under the station's `instruments`; an amplifier driver
+is named by `current_readout.amplifier.driver`, takes its own fields beside it (`ConfigField`s) and is
+set over a serial link (the factory decides which: a port, a dry run's). A fixed gain is no driver.
+
 The checks are data where they can be (a B2900's channel numbers and largest range, a DMM's offered
-NPLCs and ranges), so that the station reader words every refusal alike; a driver's own check
-(`check_axis`) says only what no datum can. The driver modules are imported on first use, not with this
-module, and none of them imports pyvisa or pyserial before a connection is opened.
+NPLCs and ranges, an amplifier's fields and their kinds), so that the station reader words every refusal
+alike; a driver's own check (`check_axis`, a field's `normalise`) says only what no datum can. The driver
+modules are imported on first use, not with this module, and none of them imports pyvisa or pyserial
+before a connection is opened.
 """
 
 from __future__ import annotations
@@ -17,7 +22,7 @@ from __future__ import annotations
 import importlib
 from dataclasses import dataclass, field
 from enum import Enum
-from typing import TYPE_CHECKING, Any, Callable, Mapping, Sequence, Union
+from typing import TYPE_CHECKING, Any, Callable, Mapping, Protocol, Sequence, Union
 
 from drivers.units import Unit
 
@@ -28,9 +33,9 @@ if TYPE_CHECKING:
     from drivers.station import AxisConfig, InstrumentConfig, ReadoutConfig
     from drivers.transport import Transport
 
-DRIVER_MODULES = ("drivers.keysight_b2900", "drivers.keysight_dmm", "drivers.scpi_generic")
+DRIVER_MODULES = ("drivers.keysight_b2900", "drivers.keysight_dmm", "drivers.scpi_generic", "drivers.sr570")
 """The modules whose `DRIVERS` are registered, in the order the station file's errors list them
-(presets before generic drivers; sources before DMMs whatever the order here)."""
+(presets before generic drivers; sources before DMMs whatever the order here; amplifiers apart)."""
 
 
 class Role(Enum):
@@ -40,6 +45,13 @@ class Role(Enum):
     """Carries axis offsets: a SetpointSource behind the safety envelope."""
     DMM = "DMM"
     """Reads the current amplifier's output voltage for the current readout."""
+    AMPLIFIER = "current amplifier"
+    """Converts the tunnelling current to the voltage the DMM reads, at a gain the tool sets and records."""
+
+
+INSTRUMENT_ROLES = (Role.SOURCE, Role.DMM)
+"""The roles of the instruments under the station's `instruments` (VISA instruments), in the order their
+names are listed; an amplifier is named under `current_readout.amplifier` instead."""
 
 
 @dataclass(frozen=True)
@@ -94,7 +106,68 @@ class DmmDriver:
     role: Role = field(default=Role.DMM, init=False)
 
 
-Driver = Union[SourceDriver, DmmDriver]
+@dataclass(frozen=True)
+class ConfigField:
+    """One field an amplifier driver takes under `current_readout.amplifier`, beside its `driver:`."""
+
+    kind: type = str
+    """str (a non-empty string), float (a finite number) or bool (true or false)."""
+    required: bool = True
+    """Refused as missing when absent; else `default` stands in for it."""
+    default: Any = None
+    normalise: Callable[[Any], Any] | None = None
+    """The value as written -> the value kept ("200pA/V" -> "200 pA/V"); it raises ValueError, whose text is the
+    refusal, for a value the driver cannot take. None: kept as written."""
+
+
+class AmplifierConfig(Protocol):
+    """What an amplifier driver's config (a frozen dataclass, its `AmplifierDriver.config`) holds."""
+
+    port: str
+    """Where its serial link is: a device (/dev/ttyUSB0, COM3) or a pyserial URL (socket://host:port, loop://)."""
+
+    @property
+    def gain_volts_per_amp(self) -> float:
+        """The gain it will be set to, V/A."""
+
+
+class AmplifierSetting(Protocol):
+    """What an amplifier driver set, once it is configured."""
+
+    @property
+    def gain_volts_per_amp(self) -> float:
+        """The gain set, V/A: the current readout divides by it."""
+
+    def describe(self) -> str:
+        """One line for the microscope's description: "SR570 at 1 nA/V (1e+09 V/A)"."""
+
+
+@dataclass(frozen=True)
+class AmplifierDriver:
+    """A driver of a current amplifier whose gain the tool sets over a serial link, and records."""
+
+    name: str
+    config: type
+    """Its config's class, built from the fields read (a keyword per field); a station's amplifier is opened
+    by the entry whose config it is."""
+    fields: Mapping[str, ConfigField]
+    """The fields it takes beside `driver:` (among them `port`, its link), in the order they are read."""
+    link: Mapping[str, Any]
+    """Its serial link's settings: baud rate, byte size, parity, stop bits, termination (SerialTransport's keywords)."""
+    open: Callable[["Transport", "AmplifierConfig", Callable[[float], None]], "AmplifierSetting"]
+    """(its link, its config, the pause between commands) -> what was set, once configured."""
+    record: Callable[["AmplifierSetting"], Mapping[str, Any]]
+    """What was set -> what the run's settings record of it (besides its driver's name and its gain)."""
+    fixed_gain_refusal: str = "its gain is what the tool sets"
+    """Why a fixed gain beside its `driver:` is refused: "an SR570's gain is its sensitivity"."""
+    role: Role = field(default=Role.AMPLIFIER, init=False)
+
+    def required(self) -> list[str]:
+        """The fields a station file must give it."""
+        return [key for key, spec in self.fields.items() if spec.required]
+
+
+Driver = Union[SourceDriver, DmmDriver, AmplifierDriver]
 
 _registered: dict[str, Driver] = {}
 _loaded = False
@@ -130,8 +203,9 @@ def drivers(role: Role | None = None) -> list[Driver]:
 
 
 def names() -> list[str]:
-    """Every driver name, sources first, then DMMs: as the station file's errors list them."""
-    return [d.name for role in Role for d in drivers(role)]
+    """Every instrument driver's name (what `instruments.*.driver` may be), sources first, then DMMs: as the
+    station file's errors list them."""
+    return [d.name for role in INSTRUMENT_ROLES for d in drivers(role)]
 
 
 def find(name: Any, role: Role | None = None) -> Driver | None:
@@ -149,6 +223,22 @@ def source(name: Any) -> SourceDriver | None:
 def dmm(name: Any) -> DmmDriver | None:
     """The DMM driver called `name`, or None."""
     return find(name, Role.DMM)
+
+
+def instrument(name: Any) -> SourceDriver | DmmDriver | None:
+    """The instrument driver (a source's or a DMM's) called `name`, or None."""
+    driver = find(name)
+    return driver if driver is not None and driver.role in INSTRUMENT_ROLES else None
+
+
+def amplifier(name: Any) -> AmplifierDriver | None:
+    """The amplifier driver called `name`, or None."""
+    return find(name, Role.AMPLIFIER)
+
+
+def amplifier_of(config: Any) -> AmplifierDriver | None:
+    """The amplifier driver whose config `config` is, or None (a fixed gain is no driver's)."""
+    return next((d for d in drivers(Role.AMPLIFIER) if isinstance(config, d.config)), None)
 
 
 def source_units() -> list[Unit]:

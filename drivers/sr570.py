@@ -3,6 +3,9 @@
 The SR570 never answers (9600 baud, 8 data bits, no parity, 2 stop bits, commands end in CR LF), so
 nothing can be read back: the driver sends the full setting it relies on, the sensitivity and the
 output sense, and records what it sent. Filters and offsets stay as set on the front panel.
+
+Registered in drivers/registry.py as `current_readout.amplifier.driver: sr570`, with its fields `port`,
+`sensitivity` (as the front panel writes it) and `invert`.
 """
 
 from __future__ import annotations
@@ -11,8 +14,9 @@ import logging
 import re
 import time
 from dataclasses import dataclass
-from typing import Callable
+from typing import Any, Callable
 
+from drivers.registry import AmplifierDriver, ConfigField
 from drivers.transport import Transport
 
 log = logging.getLogger(__name__)
@@ -43,6 +47,27 @@ def parse_sensitivity(text: str) -> int:
             if abs(value - amps_per_volt) <= 1e-6 * value:
                 return index
     raise ValueError(f"{text!r} is not an SR570 sensitivity (1 pA/V ... 500 uA/V in 1-2-5 steps, or 1 mA/V)")
+
+
+def sensitivity_label(text: str) -> str:
+    """The table's own label of a sensitivity ("200pA/V" -> "200 pA/V"); ValueError if it is not in the table."""
+    return SENSITIVITIES[parse_sensitivity(text)][0]
+
+
+@dataclass(frozen=True)
+class SR570Config:
+    """An SR570 whose sensitivity the tool sets over RS-232 (and records): `current_readout.amplifier`."""
+
+    port: str
+    """A serial device (/dev/ttyUSB0, COM3) or a pyserial URL (socket://host:port, loop://)."""
+    sensitivity: str
+    """As the front panel writes it, e.g. "1 nA/V"."""
+    invert: bool = False
+
+    @property
+    def gain_volts_per_amp(self) -> float:
+        """The gain its sensitivity gives, V/A."""
+        return 1.0 / SENSITIVITIES[parse_sensitivity(self.sensitivity)][1]
 
 
 @dataclass(frozen=True)
@@ -90,3 +115,25 @@ class SR570:
 
     def close(self) -> None:
         self.transport.close()
+
+
+def open_amplifier(link: Transport, config: SR570Config, pause: Callable[[float], None]) -> AmplifierSetting:
+    """The SR570 on `link`, set to the config's sensitivity and output sense: what was sent."""
+    return SR570(link, pause=pause).configure(config.sensitivity, config.invert)
+
+
+def record_setting(setting: AmplifierSetting) -> dict[str, Any]:
+    """What the run's settings record of the SR570: the sensitivity, the output sense, the commands sent."""
+    return {"sensitivity": setting.sensitivity, "invert": setting.invert, "commands": list(setting.commands)}
+
+
+DRIVERS = (
+    AmplifierDriver(
+        "sr570", SR570Config,
+        fields={"port": ConfigField(str), "sensitivity": ConfigField(str, normalise=sensitivity_label),
+                "invert": ConfigField(bool, required=False, default=False)},
+        link=SERIAL_SETTINGS, open=open_amplifier, record=record_setting,
+        fixed_gain_refusal="an SR570's gain is its sensitivity",
+    ),
+)
+"""Registered in drivers/registry.py: `driver: sr570` under `current_readout.amplifier` in the station file."""

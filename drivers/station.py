@@ -6,11 +6,14 @@ annotated example is `profiles/station.example.yaml`.
 
 The instruments are read by the drivers registered in drivers/registry.py: which `driver:` names exist,
 which instruments may carry an axis or read the current, and each driver's own checks (its channels,
-its largest range, its command templates). An axis's limits are in the unit of the instrument carrying
-it and their fields are named after that unit (drivers/units.py): `min_volts`, `max_volts`,
-`max_step_volts`, `max_slew_volts_per_s` and `angstrom_per_volt` for a voltage source, `min_metres`, ...,
-`max_slew_metres_per_s` (and no calibration: a metre is 1e10 Å) for one that takes metres. The three
-axes share one envelope, so their instruments must take one unit.
+its largest range, its command templates). So is the current amplifier: a fixed gain (no driver), or
+the fields of the amplifier driver its `driver:` names, each checked as that driver's entry says.
+
+An axis's limits are in the unit of the instrument carrying it and their fields are named after that
+unit (drivers/units.py): `min_volts`, `max_volts`, `max_step_volts`, `max_slew_volts_per_s` and
+`angstrom_per_volt` for a voltage source, `min_metres`, ..., `max_slew_metres_per_s` (and no calibration:
+a metre is 1e10 Å) for one that takes metres. The three axes share one envelope, so their instruments
+must take one unit.
 
 Every value is checked against what it may hold, so that a damaged file is refused here and never
 reaches an instrument: numbers must be finite, and the fields that set how long things take are
@@ -32,13 +35,13 @@ import string
 from dataclasses import dataclass
 from pathlib import Path
 from types import MappingProxyType
-from typing import Any, Mapping
+from typing import Any, Mapping, Sequence
 
 import yaml
 
-from drivers import registry, sr570, yamlfile
+from drivers import registry, yamlfile
 from drivers.errors import StationError
-from drivers.registry import DmmDriver, SourceDriver, Templates
+from drivers.registry import AmplifierConfig, AmplifierDriver, ConfigField, DmmDriver, Role, SourceDriver, Templates
 from drivers.safety import ChannelLimits
 from drivers.units import Unit
 
@@ -110,21 +113,6 @@ class FixedGain:
 
 
 @dataclass(frozen=True)
-class SR570Config:
-    """An SR570 whose sensitivity the tool sets over RS-232 (and records)."""
-
-    port: str
-    """A serial device (/dev/ttyUSB0, COM3) or a pyserial URL (socket://host:port, loop://)."""
-    sensitivity: str
-    """As the front panel writes it, e.g. "1 nA/V"."""
-    invert: bool = False
-
-    @property
-    def gain_volts_per_amp(self) -> float:
-        return 1.0 / sr570.SENSITIVITIES[sr570.parse_sensitivity(self.sensitivity)][1]
-
-
-@dataclass(frozen=True)
 class ReadoutConfig:
     """The current readout: a DMM reading the amplifier's output."""
 
@@ -132,7 +120,8 @@ class ReadoutConfig:
     nplc: float
     range_volts: float | None
     """The DMM's DC range in V; None for auto range."""
-    amplifier: FixedGain | SR570Config
+    amplifier: FixedGain | AmplifierConfig
+    """A fixed gain, or the config of the amplifier driver that sets the gain (e.g. drivers.sr570.SR570Config)."""
 
 
 @dataclass(frozen=True)
@@ -160,7 +149,7 @@ class StationConfig:
         }
         readout = self.readout
         if amplifier_port is not None:
-            if not isinstance(readout.amplifier, SR570Config):
+            if isinstance(readout.amplifier, FixedGain):  # every amplifier driver's is on a serial port
                 raise ValueError("the station's amplifier has no serial port")
             readout = dataclasses.replace(readout, amplifier=dataclasses.replace(readout.amplifier, port=amplifier_port))
         return dataclasses.replace(self, instruments=MappingProxyType(instruments), readout=readout)
@@ -197,6 +186,10 @@ def load_station(path: str | Path) -> StationConfig:
 def parse_station(data: Any, source: str = "<station>") -> StationConfig:
     """A station from already-parsed YAML; `source` names it in the errors."""
     return _Reader(source).station(data)
+
+
+_REFUSED = object()
+"""A driver's field whose value was refused (its problem reported): unlike None, which a field may default to."""
 
 
 class _Reader:
@@ -287,7 +280,7 @@ class _Reader:
             if entry is None:
                 continue
             driver = self.text(entry, "driver", field)
-            if driver is not None and registry.find(driver) is None:
+            if driver is not None and registry.instrument(driver) is None:
                 self.problem(f"{field}.driver", f"unknown driver {driver!r} (expected one of {', '.join(registry.names())})")
                 driver = None
             address = self.text(entry, "address", field)
@@ -307,7 +300,7 @@ class _Reader:
                     self.problem(f"{field}.{key}", f"must be a string such as \"\\n\", found {_kind(value)}")
                 terminations[key] = value
             commands = None
-            templates = None if driver is None else registry.find(driver).templates
+            templates = None if driver is None else registry.instrument(driver).templates
             if templates is not None:
                 commands = self.commands(entry.get("commands"), f"{field}.commands", driver, templates)
             elif driver is not None and "commands" in entry:
@@ -543,44 +536,71 @@ class _Reader:
             return None
         return ReadoutConfig(name, nplc, range_volts, amplifier)
 
-    def amplifier(self, data: Any, field: str) -> FixedGain | SR570Config | None:
+    def amplifier(self, data: Any, field: str) -> FixedGain | AmplifierConfig | None:
+        drivers: list[AmplifierDriver] = registry.drivers(Role.AMPLIFIER)
         if data is None:
-            self.problem(field, "missing (gain_volts_per_amp, or driver: sr570 with port and sensitivity)")
+            ways = "".join(f", or driver: {d.name}" + (f" with {_all_of(d.required())}" if d.required() else "")
+                           for d in drivers)
+            self.problem(field, f"missing (gain_volts_per_amp{ways})")
             return None
-        entry = self.mapping(data, field, ("gain_volts_per_amp", "driver", "port", "sensitivity", "invert"))
+        entry = self.mapping(data, field)
         if entry is None:
             return None
+        # A named driver is held to its own fields; without one (or with an unknown one), to any driver's.
+        named = registry.amplifier(entry.get("driver")) if "driver" in entry else None
+        fields = tuple(named.fields) if named is not None else tuple(dict.fromkeys(k for d in drivers for k in d.fields))
+        self.known(entry, field, ("gain_volts_per_amp", "driver") + fields)
         if "driver" not in entry:
-            extra = [k for k in ("port", "sensitivity", "invert") if k in entry]
+            extra = [k for k in fields if k in entry]
             if extra:
-                self.problem(f"{field}.{extra[0]}", "only an amplifier with a driver takes it; add driver: sr570, or remove it")
+                takers = [d.name for d in drivers if extra[0] in d.fields]
+                self.problem(f"{field}.{extra[0]}",
+                             f"only an amplifier with a driver takes it; add driver: {_one_of(takers)}, or remove it")
             gain = self.number(entry, "gain_volts_per_amp", field)
             if gain == 0.0:
                 self.problem(f"{field}.gain_volts_per_amp", "must not be 0")
                 return None
             return None if gain is None else FixedGain(gain)
-        driver = self.text(entry, "driver", field)
-        if driver != "sr570":
-            if driver is not None:
-                self.problem(f"{field}.driver", f"unknown amplifier driver {driver!r} (expected sr570)")
+        name = self.text(entry, "driver", field)
+        if named is None:
+            if name is not None:
+                self.problem(f"{field}.driver",
+                             f"unknown amplifier driver {name!r} (expected {_one_of([d.name for d in drivers])})")
             return None
         if "gain_volts_per_amp" in entry:
-            self.problem(f"{field}.gain_volts_per_amp", "an SR570's gain is its sensitivity; remove the fixed gain")
-        port = self.text(entry, "port", field)
-        sensitivity = self.text(entry, "sensitivity", field)
-        if sensitivity is not None:
+            self.problem(f"{field}.gain_volts_per_amp", f"{named.fixed_gain_refusal}; remove the fixed gain")
+        values = {}
+        usable = True
+        for key, spec in named.fields.items():
+            found = self.setting(entry, key, field, spec)
+            if found is _REFUSED:
+                usable = False
+            else:
+                values[key] = found
+        return named.config(**values) if usable else None
+
+    def setting(self, entry: dict, key: str, field: str, spec: ConfigField) -> Any:
+        """One field of a driver's (its ConfigField says of what kind), or _REFUSED once its problem is reported."""
+        reported = len(self.problems)
+        if spec.kind is bool:
+            value = entry.get(key, spec.default)
+            if key not in entry and spec.required:
+                self.problem(_join(field, key), "missing")
+            elif not isinstance(value, bool):
+                self.problem(_join(field, key), f"must be true or false, found {_kind(value)}")
+        elif spec.kind is float:
+            value = self.number(entry, key, field, required=spec.required, default=spec.default)
+        else:
+            value = self.text(entry, key, field, required=spec.required, default=spec.default)
+        if len(self.problems) > reported:
+            return _REFUSED
+        if spec.normalise is not None and value is not None:
             try:
-                sensitivity = sr570.SENSITIVITIES[sr570.parse_sensitivity(sensitivity)][0]
+                value = spec.normalise(value)
             except ValueError as exc:
-                self.problem(f"{field}.sensitivity", str(exc))
-                sensitivity = None
-        invert = entry.get("invert", False)
-        if not isinstance(invert, bool):
-            self.problem(f"{field}.invert", f"must be true or false, found {_kind(invert)}")
-            invert = None
-        if None in (port, sensitivity, invert):
-            return None
-        return SR570Config(port, sensitivity, invert)
+                self.problem(_join(field, key), str(exc))
+                return _REFUSED
+        return value
 
 
 def _join(field: str, key: str) -> str:
@@ -591,10 +611,19 @@ def _listed(numbers: tuple[float, ...]) -> str:
     return ", ".join(f"{n:g}" for n in numbers)
 
 
-def _one_of(numbers: tuple[int, ...]) -> str:
+def _one_of(items: Sequence[object]) -> str:
     """1 or 2; 1, 2 or 4."""
-    words = [str(n) for n in numbers]
-    return words[0] if len(words) == 1 else f"{', '.join(words[:-1])} or {words[-1]}"
+    return _series(items, "or")
+
+
+def _all_of(items: Sequence[object]) -> str:
+    """port and sensitivity; a, b and c."""
+    return _series(items, "and")
+
+
+def _series(items: Sequence[object], conjunction: str) -> str:
+    words = [str(n) for n in items]
+    return words[0] if len(words) == 1 else f"{', '.join(words[:-1])} {conjunction} {words[-1]}"
 
 
 def _source_driver(instruments: Mapping[str, InstrumentConfig | None], name: Any) -> SourceDriver | None:

@@ -19,7 +19,8 @@ from drivers.keysight_b2900 import channels_of_model
 from drivers.keysight_dmm import OVERLOAD_VOLTS
 from drivers.simulated.junction import SimulatedJunction
 from drivers.simulated.tip import SimulatedTip
-from drivers.station import FixedGain, SR570Config, StationConfig
+from drivers.sr570 import SR570Config
+from drivers.station import FixedGain, StationConfig
 from drivers.virtual_lab.instruments import B2900, SR570Amplifier, Truevolt
 from drivers.virtual_lab.scpi import DATA_OUT_OF_RANGE, ScpiInstrument
 

@@ -8,7 +8,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from labtools import EXAMPLE_STATION, VIRTUAL_LAB_STATION
-from drivers.station import FixedGain, SR570Config, StationError, load_station
+from drivers.sr570 import SR570Config
+from drivers.station import FixedGain, StationError, load_station
 
 
 def example_data():
