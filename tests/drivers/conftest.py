@@ -24,3 +24,16 @@ def metre_stage():
         yield module
     finally:
         registry.unregister(module.DRIVER.name)
+
+
+@pytest.fixture
+def decade_amplifier():
+    """The test driver of an amplifier switched in decades (tests/drivers/decade_amplifier.py), registered for one test."""
+    import decade_amplifier as module
+    from drivers import registry
+
+    registry.register(module.DRIVER)
+    try:
+        yield module
+    finally:
+        registry.unregister(module.DRIVER.name)
