@@ -18,6 +18,7 @@ FIGURE_NAMES = {
     "value_function": "value_function.png",
     "crossing_density": "crossing_density_z2.png",
     "early_ruptures": "early_ruptures.png",
+    "corridor": "corridor.png",
 }
 
 
@@ -59,7 +60,7 @@ def write_figures(stats: ReportStatistics, out_dir: Path) -> list[Path]:
     """Draw every figure the statistics allow into out_dir; the agent's figure (V for the Q-agent) needs a
     showcase with saved snapshots and a kind that has one (else a note in stats.notes says so)."""
     # matplotlib (and torch, for V) only when figures are asked for.
-    from nanofab_cli.report import figures, maps
+    from nanofab_cli.report import corridor, figures, maps
 
     out_dir = Path(out_dir)
     try:
@@ -72,6 +73,13 @@ def write_figures(stats: ReportStatistics, out_dir: Path) -> list[Path]:
         "crossing_density": lambda: maps.crossing_density_figure(stats.groups),
         "early_ruptures": lambda: maps.early_ruptures_figure(stats.groups),
     }
+    if stats.group_label == "agent variant":  # a simulate results file: its settings describe the tip
+        tip, note = corridor.tip_of_settings(stats.settings)
+        if tip is not None:
+            drawn["corridor"] = lambda: corridor.corridor_figure(corridor.corridor_sections(tip),
+                                                                 f"The corridor the runs lifted in: {tip.describe()}")
+        else:
+            stats.notes.append(note)
     if stats.showcase is not None:
         figure, note = snapshot_figure(stats.showcase)
         if figure is not None:
