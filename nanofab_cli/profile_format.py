@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import io
 import json
+import zipfile
 from typing import Any
 
 import numpy as np
@@ -53,7 +54,7 @@ def schema_version_for(kind: str) -> int:
     return 2
 
 
-def encode_generation(memory, saved: str) -> dict[str, bytes]:
+def encode_generation(memory, saved: str | None) -> dict[str, bytes]:
     """The files of one generation of `memory` (a store.TipMemory), saved at `saved`, as bytes."""
     kind = kinds.get(memory.agent_kind)
     profile = kind.arrays()
@@ -78,13 +79,23 @@ def encode_generation(memory, saved: str) -> dict[str, bytes]:
     return files
 
 
+NPZ_ENTRY_TIME = (1980, 1, 1, 0, 0, 0)
+"""The time stamped on every entry of an .npz a profile holds: zip's earliest, the same on every save, so that
+the same arrays give the same bytes (np.savez stamps the time of writing)."""
+
+
 def encode_arrays(spec: ArrayFile, arrays: dict[str, Any]) -> bytes:
-    """A file of tensors (torch.save of a mapping) or of arrays (numpy's npz)."""
+    """A file of tensors (torch.save of a mapping) or of arrays (an .npz, as np.savez writes it but for its
+    entries' times): the same arrays give the same bytes."""
     buffer = io.BytesIO()
     if profile_schema.is_tensor_file(spec):
         torch.save(arrays, buffer)
-    else:
-        np.savez(buffer, **arrays)
+        return buffer.getvalue()
+    with zipfile.ZipFile(buffer, "w", compression=zipfile.ZIP_STORED) as archive:
+        for name, array in arrays.items():
+            entry = zipfile.ZipInfo(f"{name}.npy", date_time=NPZ_ENTRY_TIME)
+            with archive.open(entry, "w", force_zip64=True) as out:
+                np.lib.format.write_array(out, np.asanyarray(array), allow_pickle=False)
     return buffer.getvalue()
 
 

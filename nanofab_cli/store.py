@@ -125,7 +125,8 @@ class TipMemory:
     """The episode log: experiment, episode, outcome, steps, final position, times, trajectory."""
     experiments: list[dict[str, Any]] = field(default_factory=list)
     """One record per experiment (molecule): number, state, started, ended, n, confirmation."""
-    created: str = field(default_factory=now_iso)
+    created: str | None = field(default_factory=now_iso)
+    """When the memory was started; None for a pretrained agent (see save_pretrained)."""
     origin: str = "fresh"
     """Where the memory started: 'fresh' (R-agent) or 'pretrained' (P-agent)."""
     agent_kind: str = kinds.DEFAULT_KIND
@@ -377,13 +378,14 @@ class TipStore:
         kept = f"{previous} is still the tip's memory" if previous else "the tip has no saved memory yet"
         return ProfileError(f"{generation}: not saved ({_reason(exc)}); {kept}: {_advice(exc)} and run again")
 
-    def save(self, memory: TipMemory) -> Path:
-        """Write a complete new generation and make it current atomically.
+    def save(self, memory: TipMemory, timestamped: bool = True) -> Path:
+        """Write a complete new generation and make it current atomically; `timestamped` False records no
+        time of saving (a pretrained agent, whose bytes depend only on what made it).
 
         Any failure to write (ENOSPC, EDQUOT, EROFS, EIO, permissions) is a ProfileError naming the file
         and the reason; what was written of the new generation is removed and the previous one stays current."""
         # Serialised first: a failure here leaves the disk untouched.
-        files = profile_format.encode_generation(memory, saved=now_iso())
+        files = profile_format.encode_generation(memory, saved=now_iso() if timestamped else None)
         self._check_links()
         previous = self._current_name()
         try:
@@ -498,9 +500,12 @@ def load_pretrained() -> TipMemory:
 def save_pretrained(folder: Path, memory: TipMemory) -> None:
     """Write `memory` as the pretrained agent in `folder` (one generation, same layout as a tip).
 
+    A memory without a creation time (`created` None, as `simulate --save-agent` makes it) is written with no
+    time of saving either, so that the same command on the same code writes the same bytes.
+
     The earlier agent there is removed only once the new one is current: a failed save keeps it."""
     store = TipStore(folder, "pretrained")
-    saved = store.save(memory)
+    saved = store.save(memory, timestamped=memory.created is not None)
     for old in store.generations():
         if old != saved:
             _remove(old)

@@ -6,7 +6,7 @@ from pathlib import Path
 from typing import Any
 
 from nanofab_cli.agent.interface import LiftingAgent
-from nanofab_cli.store import TipMemory, now_iso, save_pretrained
+from nanofab_cli.store import TipMemory, save_pretrained
 
 
 class FirstSuccess:
@@ -36,12 +36,12 @@ def save_agent(folder: Path, keeper: FirstSuccess, settings: dict[str, Any]) -> 
         "state": "success",
         "n": int(keeper.agent.episodes[0]),
         "started": None,
-        "ended": now_iso(),
+        "ended": None,  # no times: the same command on the same code writes the same bytes
         "source": f"nanofab simulate, run {keeper.run}",
         "settings": settings,
         "confirmation": None,
     }
     memory = TipMemory(tip="pretrained", agent_state=keeper.agent.state_dict(), agent_kind=keeper.agent.kind,
-                       experiments=[provenance], origin="pretrained")
+                       experiments=[provenance], origin="pretrained", created=None)
     save_pretrained(Path(folder), memory)
     return True
