@@ -1,18 +1,20 @@
 """A simulated tip: what makes one tip's lift differ from another's, and the tips of a batch of runs.
 
 A tip is described by data (`SimulatedTip`): the reference trajectory its corridor follows (a recorded one,
-or the built-in one) and its strength, which widens or narrows the corridor. The description builds its
+or the built-in one), the transforms that make its preferred path its own (turn, mirror, bend, steepness:
+`transforms.py`, applied in that module's order), and its strength, which widens or narrows the corridor. The description builds its
 corridor, once, here and nowhere else. `TipBatch` gives every run of a batch its tip and answers, for
 every run at once, whether the tip-molecule bond holds where its tip is. The batched simulator asks it for
 all its runs, the simulated microscope (`SimulatedJunction`, the virtual lab) for its one (runs = 1).
 
-Today a batch's runs share one tip and a tip never changes. Tips that differ (a population, one per run)
-are a TipBatch of different tips; tips that change between episodes, or drift, a TipBatch that is told
+A batch's runs share one tip, or each has its own (a population, `population.py`: a TipBatch of
+different tips); a tip never changes during a run today. Tips that change between episodes, or drift, a TipBatch that is told
 when an episode starts and how far each tip has gone: both fit behind `bond_holds`.
 """
 
 from __future__ import annotations
 
+import numbers
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Sequence
@@ -20,30 +22,52 @@ from typing import Sequence
 import numpy as np
 
 from drivers.simulated.corridor import Corridor, builtin_trajectory, load_trajectory
+from drivers.simulated.transforms import transform_trajectory
+
+TRANSFORMS = ("turn_degrees", "mirror", "bend_degrees", "steepness")
+"""The transform fields of a tip, as they are recorded (results, profiles)."""
 
 
 @dataclass(frozen=True, eq=False)
 class SimulatedTip:
-    """The description of a simulated tip: its reference trajectory and strength, and the corridor they make.
+    """The description of a simulated tip: its reference trajectory, transforms and strength, and the corridor they make.
 
     Frozen and picklable (the corridor travels with it, built), so that it can be handed to another
-    process with a shard of runs; two descriptions are equal when their trajectory and strength are.
+    process with a shard of runs; two descriptions are equal when their trajectory, transforms and
+    strength are. The corridor is built around the reference trajectory transformed (`transforms.py`).
     """
 
     trajectory: np.ndarray | None = field(default=None, repr=False)
     """The recorded reference trajectory, (N, 3) in Å from the bonding origin; None: the built-in one."""
     strength: float = 1.0
     """Multiplies both hose radii of the corridor: a strong tip above 1, a weak one below."""
+    turn_degrees: float = 0.0
+    """The reference trajectory turned about the z axis by this much (anticlockwise seen from above)."""
+    mirror: bool = False
+    """The reference trajectory reflected in the plane x = 0 (x becomes -x)."""
+    bend_degrees: float = 0.0
+    """The heading turns with height by this much in all between z = 3 Å and z = 14 Å."""
+    steepness: float = 1.0
+    """Lateral distances from the z axis scaled by this (above 1 the path leans more)."""
     corridor: Corridor = field(init=False, repr=False)
     """The rupture criterion of this tip, built from the two above when the description is made."""
 
     def __post_init__(self) -> None:
+        for name in ("strength", "turn_degrees", "bend_degrees", "steepness"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, numbers.Real) or not np.isfinite(value):
+                raise ValueError(f"{name} must be a finite number, got {value!r}")
+            object.__setattr__(self, name, float(value))
+        if not self.steepness > 0:
+            raise ValueError(f"steepness must be positive, got {self.steepness}")
+        object.__setattr__(self, "mirror", bool(self.mirror))
         if self.trajectory is not None:
             # A copy of its own, read-only: the corridor is built from it and must go on describing it.
             points = np.array(self.trajectory, dtype=float)
             points.flags.writeable = False
             object.__setattr__(self, "trajectory", points)
         points = builtin_trajectory() if self.trajectory is None else self.trajectory
+        points = transform_trajectory(points, self.turn_degrees, self.mirror, self.bend_degrees, self.steepness)
         object.__setattr__(self, "corridor", Corridor(points, self.strength))
 
     def __setstate__(self, state: dict) -> None:
@@ -53,9 +77,21 @@ class SimulatedTip:
             self.trajectory.flags.writeable = False
 
     @classmethod
-    def load(cls, trajectory: str | Path | None = None, strength: float = 1.0) -> "SimulatedTip":
-        """The tip of a recorded trajectory file (`corridor.load_trajectory` checks it), or of the built-in one."""
-        return cls(None if trajectory is None else load_trajectory(trajectory), strength)
+    def load(cls, trajectory: str | Path | None = None, strength: float = 1.0, **transforms: float | bool) -> "SimulatedTip":
+        """The tip of a recorded trajectory file (`corridor.load_trajectory` checks it), or of the built-in one.
+
+        `transforms` are any of the TRANSFORMS fields."""
+        return cls(None if trajectory is None else load_trajectory(trajectory), strength, **transforms)
+
+    @property
+    def transforms(self) -> dict[str, float | bool]:
+        """The tip's transform values, by field name (TRANSFORMS)."""
+        return {name: getattr(self, name) for name in TRANSFORMS}
+
+    @property
+    def transformed(self) -> bool:
+        """Is any transform other than its identity?"""
+        return self.transforms != {"turn_degrees": 0.0, "mirror": False, "bend_degrees": 0.0, "steepness": 1.0}
 
     @property
     def builtin(self) -> bool:
@@ -63,9 +99,13 @@ class SimulatedTip:
         return self.trajectory is None
 
     def describe(self) -> str:
-        """The tip in words, e.g. 'built-in corridor, tip strength 1'."""
+        """The tip in words, e.g. 'built-in corridor, tip strength 1' or '..., turned 90°, mirrored, tip strength 1'."""
         where = "built-in corridor" if self.builtin else "corridor of the given trajectory"
-        return f"{where}, tip strength {self.strength:g}"
+        how = [f"steepness {self.steepness:g}"] if self.steepness != 1.0 else []
+        how += [f"bent {self.bend_degrees:g}°"] if self.bend_degrees else []
+        how += ["mirrored"] if self.mirror else []
+        how += [f"turned {self.turn_degrees:g}°"] if self.turn_degrees else []
+        return ", ".join([where, *how, f"tip strength {self.strength:g}"])
 
     def bond_holds(self, positions_angstrom: np.ndarray) -> np.ndarray:
         """For tip positions (..., 3) in Å: True where this tip's bond to the molecule holds."""
@@ -74,12 +114,12 @@ class SimulatedTip:
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, SimulatedTip):
             return NotImplemented
-        if self.strength != other.strength or self.builtin != other.builtin:
+        if self.strength != other.strength or self.builtin != other.builtin or self.transforms != other.transforms:
             return False
         return self.builtin or bool(np.array_equal(self.trajectory, other.trajectory))
 
     def __hash__(self) -> int:
-        return hash((self.strength, None if self.trajectory is None else self.trajectory.tobytes()))
+        return hash((self.strength, tuple(self.transforms.values()), None if self.trajectory is None else self.trajectory.tobytes()))
 
     def __repr__(self) -> str:
         return f"SimulatedTip({self.describe()})"
