@@ -2,8 +2,10 @@
 
 Each agent variant's runs are split into shard tasks and handed to an executor.
 
-The settings are checked where they enter (`SimulateSettings`); the tip they describe is built once
-(`simulated_tip`); the runs of every variant become shard tasks (`shard_tasks`, see `shards.py`), which
+The settings are checked where they enter (`SimulateSettings`); the tips they describe are made once
+(`campaign_tips`): one tip for every run (`simulated_tip`: the reference trajectory, transformed, with its
+strength), or, with `tips = "population"`, each run's own tip drawn from ranges (`PopulationTips`,
+`drivers/simulated/population.py`); the runs of every variant become shard tasks (`shard_tasks`, see `shards.py`), which
 an executor computes: the local process pool (`pool.py`), or this process, one after another, when a
 pretrained agent is to be kept (`shards.InProcess`). Their results are merged per variant.
 """
@@ -16,9 +18,11 @@ import stat
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any, Callable, Sequence
 
 from drivers.signals import stop_signals
+from drivers.simulated.corridor import load_trajectory
+from drivers.simulated.population import DrawnTip, TipRanges, draw_tip, load_ranges
 from drivers.simulated.tip import SimulatedTip
 from nanofab_cli.agent import VARIANTS
 from nanofab_cli.files import nearest_existing, write_test_problem
@@ -38,6 +42,14 @@ Each shard is one batched computation on one thread with its own random stream, 
 only on the seed and the shard count: never on the machine's cores or on what else it is running."""
 
 
+TIPS = ("single", "population")
+"""What `--tips` may name besides a ranges file (which means "population", from that file's ranges)."""
+
+SINGLE_TIP_OPTIONS = {"--turn": "turn_degrees", "--mirror": "mirror", "--bend": "bend_degrees",
+                      "--steepness": "steepness", "--tip-strength": "tip_strength"}
+"""The options that describe the single tip, and their settings."""
+
+
 @dataclass(frozen=True)
 class SimulateSettings:
     runs: int = 80
@@ -49,6 +61,15 @@ class SimulateSettings:
     shards: int = RUN_SHARDS
     bounded_target: bool = True
     """False: the agents train on the paper's Expected-SARSA target, unclipped (see AgentConfig)."""
+    turn_degrees: float = 0.0
+    """The single tip's trajectory turned about z (`SimulatedTip.turn_degrees`); so are the next three."""
+    mirror: bool = False
+    bend_degrees: float = 0.0
+    steepness: float = 1.0
+    tips: str = "single"
+    """"single": every run lifts with the tip the fields above describe; "population": each run its own, drawn."""
+    tip_ranges: Path | None = None
+    """The YAML file of the population's ranges; None: the documented defaults (`population.TipRanges`)."""
 
     def __post_init__(self) -> None:
         if self.runs < 1:
@@ -61,6 +82,18 @@ class SimulateSettings:
             raise ValueError(f"--shards must be at least 1, got {self.shards}")
         if not 0 <= self.seed < 2**63:  # torch's and numpy's generators take 0 to 2**63 - 1 alike
             raise ValueError(f"--seed must lie from 0 to 2**63 - 1, got {self.seed}")
+        if not (math.isfinite(self.turn_degrees) and math.isfinite(self.bend_degrees)):
+            raise ValueError(f"--turn and --bend must be finite angles, got {self.turn_degrees}, {self.bend_degrees}")
+        if not (math.isfinite(self.steepness) and self.steepness > 0):
+            raise ValueError(f"--steepness must be a finite positive number, got {self.steepness}")
+        if self.tips not in TIPS:
+            raise ValueError(f"--tips must be one of {', '.join(TIPS)} or a ranges file, got {self.tips!r}")
+        if self.tips == "single" and self.tip_ranges is not None:
+            raise ValueError("a tip ranges file describes a population: give it as --tips FILE")
+        if self.tips == "population" and self.single_tip_options():
+            # The transforms describe one tip; a population's tips are drawn from ranges (a --tips FILE).
+            raise ValueError(f"{', '.join(self.single_tip_options())} describe the single tip and cannot be combined "
+                             f"with --tips population; give their ranges in a --tips FILE")
         if self.agent != "all" and self.agent not in VARIANTS:
             raise ValueError(f"unknown agent {self.agent!r}; choose one of {', '.join(VARIANTS)} or all")
 
@@ -78,6 +111,11 @@ class SimulateSettings:
             raise ValueError(f"--runs {self.runs} in {self.shards} shard(s) is {per_shard} runs per shard, more than "
                              f"{MAX_RUNS_PER_SHARD}; use more --shards")
 
+    def single_tip_options(self) -> list[str]:
+        """The options of the single tip set to other than their defaults, as the user wrote them."""
+        defaults = SimulateSettings.__dataclass_fields__
+        return [option for option, name in SINGLE_TIP_OPTIONS.items() if getattr(self, name) != defaults[name].default]
+
     @property
     def variants(self) -> tuple[str, ...]:
         return VARIANTS if self.agent == "all" else (self.agent,)
@@ -85,12 +123,51 @@ class SimulateSettings:
     def as_dict(self) -> dict[str, Any]:
         d = asdict(self)
         d["trajectory"] = None if self.trajectory is None else str(self.trajectory)
+        d["tip_ranges"] = None if self.tip_ranges is None else str(self.tip_ranges)
         return d
 
 
 def simulated_tip(settings: SimulateSettings) -> SimulatedTip:
-    """The tip the settings describe: the built-in trajectory's corridor, or the user's recorded one, and its strength."""
-    return SimulatedTip.load(settings.trajectory, settings.tip_strength)
+    """The single tip the settings describe: the built-in or the user's recorded trajectory, transformed, and its strength."""
+    return SimulatedTip.load(settings.trajectory, settings.tip_strength, turn_degrees=settings.turn_degrees,
+                             mirror=settings.mirror, bend_degrees=settings.bend_degrees, steepness=settings.steepness)
+
+
+@dataclass(frozen=True)
+class PopulationTips:
+    """Each run's own tip, drawn from the ranges with the run's own stream (`population.draw_tip`), in run order."""
+
+    ranges: TipRanges
+    drawn: tuple[DrawnTip, ...]
+
+    def of_runs(self, runs: Sequence[int]) -> tuple[SimulatedTip, ...]:
+        """The tips of the runs `runs`, in that order."""
+        return tuple(self.drawn[run].tip for run in runs)
+
+    def record(self) -> dict[str, Any]:
+        """What a results file keeps of the population: its ranges, and every run's tip and refused draws."""
+        return {"ranges": self.ranges.as_dict(), "tips": [{"run": run, **d.record()} for run, d in enumerate(self.drawn)]}
+
+    @property
+    def redraws(self) -> int:
+        """Drawn tips refused as unsolvable, over all the runs."""
+        return sum(d.redraws for d in self.drawn)
+
+
+def population_tips(settings: SimulateSettings) -> PopulationTips:
+    """Every run's tip of the population the settings describe (drawn once; a run's tip is of its number and the seed).
+
+    Raises population.TipRangesError for a ranges file that cannot be used, TrajectoryError for a trajectory,
+    and population.UnsolvableRangesError when a run finds no tip the lattice can lift.
+    """
+    ranges = TipRanges() if settings.tip_ranges is None else load_ranges(settings.tip_ranges)
+    reference = None if settings.trajectory is None else load_trajectory(settings.trajectory)
+    return PopulationTips(ranges, tuple(draw_tip(ranges, settings.seed, run, reference) for run in range(settings.runs)))
+
+
+def campaign_tips(settings: SimulateSettings) -> SimulatedTip | PopulationTips:
+    """The tips of the campaign: the single tip, or the population's tips of every run."""
+    return population_tips(settings) if settings.tips == "population" else simulated_tip(settings)
 
 
 def check_writable(path: Path) -> None:
@@ -125,6 +202,8 @@ class SimulationOutcome:
     results: list[VariantResult] = field(default_factory=list)
     wall_time_s: float = 0.0
     saved_agent: bool | None = None
+    population: PopulationTips | None = None
+    """The runs' tips, when each run had its own (recorded in the results file)."""
 
     def table_rows(self) -> list[tuple[str, dict[str, Any], float]]:
         return [(r.variant, episode_statistics([run.n for run in r.runs]), r.wall_time_s) for r in self.results]
@@ -132,6 +211,8 @@ class SimulationOutcome:
     def document(self) -> dict[str, Any]:
         doc = results_document(self.results, self.settings.as_dict())
         doc["wall_time_s"] = round(self.wall_time_s, 3)
+        if self.population is not None:
+            doc["population"] = self.population.record()
         return doc
 
     def save(self, path: Path) -> None:
@@ -144,11 +225,17 @@ def shards_of(settings: SimulateSettings) -> list[Shard]:
     return [Shard(v, i, count) for v in settings.variants for i in range(count)]
 
 
-def shard_tasks(settings: SimulateSettings, tip: SimulatedTip) -> list[ShardTask]:
-    """The shards of the settings as tasks, for any executor, in the order of `shards_of`."""
-    return [ShardTask(shard.variant, tuple(shard.run_ids(settings.runs)), shard.seed(settings.seed),
-                      settings.max_episodes, settings.bounded_target, tip)
-            for shard in shards_of(settings)]
+def shard_tasks(settings: SimulateSettings, tip: SimulatedTip | PopulationTips) -> list[ShardTask]:
+    """The shards of the settings as tasks, for any executor, in the order of `shards_of`.
+
+    A single tip goes to every task; a population's tips go each to the task of its run."""
+    tasks = []
+    for shard in shards_of(settings):
+        runs = tuple(shard.run_ids(settings.runs))
+        tips = tip.of_runs(runs) if isinstance(tip, PopulationTips) else tip
+        tasks.append(ShardTask(shard.variant, runs, shard.seed(settings.seed), settings.max_episodes,
+                               settings.bounded_target, tips))
+    return tasks
 
 
 class _ProgressOfShards:
@@ -170,11 +257,13 @@ class _ProgressOfShards:
 
 def run(
     settings: SimulateSettings,
-    tip: SimulatedTip,
+    tip: SimulatedTip | PopulationTips,
     on_progress: Callable[[Progress], None] | None = None,
     save_agent_to: Path | None = None,
 ) -> SimulationOutcome:
     """Every requested variant, its runs in `settings.shards` shards, computed in parallel where cores allow.
+
+    `tip` is the campaign's tips (`campaign_tips`): one for every run, or each run's own.
 
     With `save_agent_to`, the first run to succeed is written there as a pretrained agent (P-agent);
     the shards then run one after another in this process, with the same results.
@@ -185,7 +274,7 @@ def run(
     from nanofab_cli.benchmark.pretrained import FirstSuccess, save_agent
 
     started = time.perf_counter()
-    outcome = SimulationOutcome(settings)
+    outcome = SimulationOutcome(settings, population=tip if isinstance(tip, PopulationTips) else None)
     keeper = FirstSuccess() if save_agent_to is not None else None
     tasks = shard_tasks(settings, tip)
     progress = _ProgressOfShards(on_progress, settings.runs)

@@ -15,6 +15,7 @@ from typing import TYPE_CHECKING, Any, Sequence
 import numpy as np
 
 from drivers.files import FileTooLargeError, NotRegularFileError, read_regular_file
+from drivers.simulated.population import MAX_ANGLE_DEGREES, MAX_DRAWS, MAX_STEEPNESS, MAX_STRENGTH  # a tip's bounds
 from nanofab_cli.agent import kinds
 from nanofab_cli.files import write_atomically
 
@@ -175,6 +176,15 @@ _SETTINGS = {  # field: (check, argument); fields other versions may add are lef
     "runs": ("int", (1, None)), "agent": ("str", None), "trajectory": ("str?", None),
     "tip_strength": ("number", (0.0, 100.0)), "max_episodes": ("int", (1, None)), "seed": ("int", (0, 2**63 - 1)),
     "shards": ("int", (1, None)), "bounded_target": ("bool", None),
+    "turn_degrees": ("angle", (-MAX_ANGLE_DEGREES, MAX_ANGLE_DEGREES)), "mirror": ("bool", None),
+    "bend_degrees": ("angle", (-MAX_ANGLE_DEGREES, MAX_ANGLE_DEGREES)), "steepness": ("number", (0.0, MAX_STEEPNESS)),
+    "tips": ("str", None), "tip_ranges": ("str?", None),
+}
+
+_TIP_RECORD = {  # field of a run's tip in the population: (check, bounds)
+    "turn_degrees": ("angle", (-MAX_ANGLE_DEGREES, MAX_ANGLE_DEGREES)), "mirror": ("bool", None),
+    "bend_degrees": ("angle", (-MAX_ANGLE_DEGREES, MAX_ANGLE_DEGREES)), "steepness": ("number", (0.0, MAX_STEEPNESS)),
+    "strength": ("number", (0.0, MAX_STRENGTH)), "redraws": ("int", (0, MAX_DRAWS)),
 }
 
 
@@ -247,19 +257,9 @@ def check_document(document: Any) -> None:
     _object(document, "", ("variants",))
     _check_depth(document)
     settings = _object(document.get("settings", {}), "settings", ())
-    for key, (kind, bounds) in _SETTINGS.items():
-        if key not in settings or (kind == "str?" and settings[key] is None):
-            continue
-        value, where = settings[key], f"settings.{key}"
-        if kind == "int":
-            _integer(value, where, *bounds)
-        elif kind == "number":
-            if _number(value, where, *bounds) == 0.0:
-                raise _Invalid(where, "must be positive, found 0")
-        elif kind == "bool" and not isinstance(value, bool):
-            raise _Invalid(where, f"must be true or false, found {_found(value)}")
-        elif kind in ("str", "str?") and not isinstance(value, str):
-            raise _Invalid(where, f"must be text, found {_found(value)}")
+    _check_fields(settings, "settings", _SETTINGS)
+    if "population" in document:
+        _check_population(document["population"], "population")
     for key in ("versions",):
         if key in document:
             _object(document[key], key, ())
@@ -270,6 +270,40 @@ def check_document(document: Any) -> None:
         raise _Invalid("variants", "the results file holds no variants")
     for i, variant in enumerate(variants):
         _check_variant(variant, f"variants[{i}]")
+
+
+def _check_fields(fields: dict[str, Any], where: str, checks: dict[str, tuple[str, Any]]) -> None:
+    """Each field of `checks` that `fields` holds, checked; other fields are left to themselves."""
+    for key, (kind, bounds) in checks.items():
+        if key not in fields or (kind == "str?" and fields[key] is None):
+            continue
+        value, at = fields[key], f"{where}.{key}"
+        if kind == "int":
+            _integer(value, at, *bounds)
+        elif kind == "angle":
+            _number(value, at, *bounds)
+        elif kind == "number":
+            if _number(value, at, *bounds) == 0.0:
+                raise _Invalid(at, "must be positive, found 0")
+        elif kind == "bool" and not isinstance(value, bool):
+            raise _Invalid(at, f"must be true or false, found {_found(value)}")
+        elif kind in ("str", "str?") and not isinstance(value, str):
+            raise _Invalid(at, f"must be text, found {_found(value)}")
+
+
+def _check_population(population: Any, where: str) -> None:
+    """The runs' own tips (`simulate --tips population`): each run's transforms, strength and refused draws."""
+    _object(population, where, ("tips",))
+    if "ranges" in population:
+        _object(population["ranges"], f"{where}.ranges", ())
+    runs = set()
+    for i, tip in enumerate(_list(population["tips"], f"{where}.tips")):
+        at = f"{where}.tips[{i}]"
+        _object(tip, at, ("run", *_TIP_RECORD))
+        if _integer(tip["run"], f"{at}.run", 0) in runs:
+            raise _Invalid(f"{at}.run", f"run {tip['run']} has two tips")
+        runs.add(tip["run"])
+        _check_fields(tip, at, _TIP_RECORD)
 
 
 def _check_depth(document: Any) -> None:

@@ -19,6 +19,7 @@ import click
 
 from nanofab_cli.files import nearest_existing, write_test_problem
 from drivers.simulated.corridor import MAX_TRAJECTORY_BYTES  # --trajectory: the loader's own bound
+from drivers.simulated.population import MAX_ANGLE_DEGREES, MAX_RANGES_BYTES, MAX_STEEPNESS  # the tips' own bounds
 
 SEED_MAX = 2**63 - 1
 """Seeds go to torch's Generator.manual_seed and numpy's SeedSequence/default_rng, which take 0 to 2**63 - 1 alike."""
@@ -159,6 +160,41 @@ class FinitePositive(click.ParamType):
         return number
 
 
+class FiniteNumber(click.ParamType):
+    """A finite number from `minimum` to `maximum` (an angle, say)."""
+
+    name = "number"
+
+    def __init__(self, minimum: float, maximum: float):
+        self.minimum, self.maximum = minimum, maximum
+
+    def convert(self, value, param, ctx):
+        try:
+            number = float(value)
+        except (TypeError, ValueError):
+            self.fail(f"{value!r} is not a number", param, ctx)
+        if not (math.isfinite(number) and self.minimum <= number <= self.maximum):
+            self.fail(f"must be a finite number from {self.minimum:g} to {self.maximum:g}, got {value}", param, ctx)
+        return number
+
+
+class TipSource(click.ParamType):
+    """simulate --tips: 'single', 'population', or the path of a YAML file of ranges (a population from them)."""
+
+    name = "single|population|FILE"
+
+    def convert(self, value, param, ctx):
+        if isinstance(value, Path):
+            return value
+        if value in ("single", "population"):
+            return value
+        path = Path(value)
+        problem = input_file_problem(path, "tip ranges file", MAX_RANGES_BYTES)
+        if problem:
+            self.fail(f"{path}: {problem} (or give single or population)", param, ctx)
+        return path
+
+
 class InputFile(click.ParamType):
     """The path of a regular file of at most `max_bytes` to read (not a FIFO, a device or a folder)."""
 
@@ -216,5 +252,11 @@ TIP_STRENGTH = FinitePositive(TIP_STRENGTH_MAX)
 """--tip-strength of lift and simulate."""
 TRAJECTORY = InputFile("trajectory file", MAX_TRAJECTORY_BYTES)
 """--trajectory of lift and simulate."""
+ANGLE = FiniteNumber(-MAX_ANGLE_DEGREES, MAX_ANGLE_DEGREES)
+"""--turn and --bend of simulate, in degrees."""
+STEEPNESS = FinitePositive(MAX_STEEPNESS)
+"""--steepness of simulate."""
+TIPS = TipSource()
+"""--tips of simulate."""
 STATION = InputFile("station file", MAX_STATION_BYTES)
 """--station of lift and calibrate."""

@@ -22,6 +22,18 @@ AGENT_CHOICES = VARIANTS + ("all",)
               help="Recorded successful trajectory (columns x y z in Å) to build the corridor around.")
 @click.option("--tip-strength", type=params.TIP_STRENGTH, default=1.0, show_default=True,
               help="Multiplies both hose radii: strong tips above 1, weak below.")
+@click.option("--turn", "turn_degrees", type=params.ANGLE, default=0.0, show_default=True, metavar="DEG",
+              help="Turn the tip's trajectory about the z axis by DEG degrees.")
+@click.option("--mirror", is_flag=True, help="Mirror the tip's trajectory in the plane x = 0 (x becomes -x).")
+@click.option("--bend", "bend_degrees", type=params.ANGLE, default=0.0, show_default=True, metavar="DEG",
+              help="Turn the trajectory's heading with height, by DEG degrees in all between z = 3 and 14 Å.")
+@click.option("--steepness", type=params.STEEPNESS, default=1.0, show_default=True,
+              help="Scale the trajectory's lateral distances from the z axis (above 1 it leans more).")
+@click.option("--tips", type=params.TIPS, default="single", show_default=True,
+              help="single: every run lifts with the tip above. population: each run its own tip, drawn with its "
+                   "seed (any turn, mirrored half the time, bend within ±120°, steepness 0.7-1.3, strength 0.8-1.2; "
+                   "unsolvable tips drawn again). FILE: a population from the ranges of that YAML file. The "
+                   "transforms and --tip-strength describe the single tip and cannot be combined with a population.")
 @click.option("--max-episodes", type=params.EPISODES, default=150, show_default=True,
               help="A run that has not succeeded after this many episodes is an agent failure.")
 @click.option("--seed", type=params.SEED, default=0, show_default=True, help="The same seed gives the same results.")
@@ -33,7 +45,8 @@ AGENT_CHOICES = VARIANTS + ("all",)
 @click.option("--out", type=click.Path(path_type=Path, dir_okay=False), help="Write the results file (JSON) here.")
 @click.option("--save-agent", type=click.Path(path_type=Path, file_okay=False),
               help="Save the first run to succeed as a pretrained agent (profile folder), e.g. profiles/pretrained.")
-def simulate(runs, agent, trajectory, tip_strength, max_episodes, seed, shards, paper_target, out, save_agent) -> None:
+def simulate(runs, agent, trajectory, tip_strength, turn_degrees, mirror, bend_degrees, steepness, tips,
+             max_episodes, seed, shards, paper_target, out, save_agent) -> None:
     """Run many independent agents at once against the synthetic corridor task."""
     from drivers.signals import Stopped
     from drivers.simulated.corridor import TrajectoryError
@@ -41,8 +54,10 @@ def simulate(runs, agent, trajectory, tip_strength, max_episodes, seed, shards, 
 
     try:
         settings = campaign.SimulateSettings(runs, agent, trajectory, tip_strength, max_episodes, seed, shards,
-                                        bounded_target=not paper_target)
-        tip = campaign.simulated_tip(settings)
+                                             bounded_target=not paper_target, turn_degrees=turn_degrees,
+                                             mirror=mirror, bend_degrees=bend_degrees, steepness=steepness,
+                                             tips="single" if tips == "single" else "population",
+                                             tip_ranges=tips if isinstance(tips, Path) else None)
         if out is not None:
             campaign.check_writable(out)
         if save_agent is not None and len(settings.variants) != 1:
@@ -50,10 +65,19 @@ def simulate(runs, agent, trajectory, tip_strength, max_episodes, seed, shards, 
         if save_agent is not None:
             campaign.check_writable(Path(save_agent) / "CURRENT")  # the profile's pointer file, written last
         settings.check_capacity()
-    except (TrajectoryError, ValueError) as exc:
+        if settings.tips == "population":
+            say(f"simulate: drawing the tips of {runs} run(s) from the population (each checked for a path to 14 Å)")
+        tip = campaign.campaign_tips(settings)
+    except (TrajectoryError, ValueError) as exc:  # TipRangesError, UnsolvableRangesError are ValueErrors
         fail(str(exc))
     source = "built-in trajectory" if trajectory is None else str(trajectory)
-    say(f"simulate: {runs} run(s) of {agent}, corridor around the {source}, tip strength {tip_strength:g}, seed {seed}")
+    if isinstance(tip, campaign.PopulationTips):
+        say(f"simulate: {runs} run(s) of {agent}, each with its own tip of the population around the {source} "
+            f"({tip.redraws} unsolvable tip(s) drawn again), seed {seed}")
+    elif tip.transformed:
+        say(f"simulate: {runs} run(s) of {agent}, {tip.describe()} (around the {source}), seed {seed}")
+    else:
+        say(f"simulate: {runs} run(s) of {agent}, corridor around the {source}, tip strength {tip_strength:g}, seed {seed}")
     try:
         with SimulationProgress(settings.variants, runs) as on_progress:
             outcome = campaign.run(settings, tip, on_progress, save_agent_to=save_agent)
