@@ -1,5 +1,9 @@
 """The simulate job: runs split into shards, computed in parallel or not, with the same results."""
 
+import json
+from pathlib import Path
+
+import pytest
 import torch
 
 from drivers.simulated.tip import SimulatedTip, TipBatch
@@ -85,3 +89,55 @@ def test_the_results_name_each_variants_agent_kind_and_the_report_draws_its_figu
     document["variants"][0]["agent_kind"] = "some-other-kind"
     _, showcase = simulate_groups(document)
     assert showcase.kind == "some-other-kind"  # read from the file, not implied by the variant's name
+
+
+def test_the_single_tips_transforms_are_its_settings():
+    settings = campaign.SimulateSettings(runs=2, turn_degrees=20.0, mirror=True, bend_degrees=-45.0, steepness=1.2,
+                                         tip_strength=0.9)
+    assert campaign.simulated_tip(settings) == SimulatedTip(strength=0.9, turn_degrees=20.0, mirror=True,
+                                                            bend_degrees=-45.0, steepness=1.2)
+    assert campaign.campaign_tips(settings) == campaign.simulated_tip(settings)
+    assert campaign.simulated_tip(campaign.SimulateSettings()) == SimulatedTip()
+
+
+@pytest.mark.parametrize("fields, fragment", [
+    ({"turn_degrees": 10.0}, "--turn describe the single tip"),
+    ({"mirror": True, "tip_strength": 2.0}, "--mirror, --tip-strength describe the single tip"),
+    ({"steepness": 1.1}, "--steepness"),
+])
+def test_the_single_tips_options_are_refused_with_a_population(fields, fragment):
+    with pytest.raises(ValueError, match=fragment):
+        campaign.SimulateSettings(tips="population", **fields)
+
+
+def test_a_ranges_file_needs_a_population():
+    with pytest.raises(ValueError, match="--tips FILE"):
+        campaign.SimulateSettings(tip_ranges=Path("r.yaml"))
+
+
+def test_a_populations_results_record_every_runs_tip_and_its_refused_draws(tmp_path):
+    ranges = tmp_path / "weak.yaml"
+    ranges.write_text("strength: [0.1, 0.4]\n")  # many of these cannot be lifted: drawn again
+    settings = campaign.SimulateSettings(runs=4, agent="both", max_episodes=2, seed=1, tips="population",
+                                         tip_ranges=ranges)
+    tips = campaign.campaign_tips(settings)
+    outcome = campaign.run(settings, tips)
+    document = outcome.document()
+    assert document["settings"]["tips"] == "population" and document["settings"]["tip_ranges"] == str(ranges)
+    recorded = document["population"]["tips"]
+    assert [t["run"] for t in recorded] == [0, 1, 2, 3]
+    for t, drawn in zip(recorded, tips.drawn):
+        assert t == {"run": t["run"], **drawn.tip.transforms, "strength": drawn.tip.strength, "redraws": drawn.redraws}
+        assert 0.1 <= t["strength"] <= 0.4
+    assert sum(t["redraws"] for t in recorded) == tips.redraws > 0
+    assert document["population"]["ranges"]["strength"] == [0.1, 0.4]
+    path = tmp_path / "r.json"
+    outcome.save(path)
+    from nanofab_cli.benchmark.results import read_results
+
+    assert read_results(path)["population"] == json.loads(json.dumps(document["population"]))
+
+
+def test_a_single_tips_results_hold_no_population():
+    settings = campaign.SimulateSettings(runs=1, agent="both", max_episodes=1, shards=1)
+    assert "population" not in campaign.run(settings, campaign.campaign_tips(settings)).document()

@@ -2,6 +2,8 @@
 
 import pickle
 
+import pytest
+
 from drivers.simulated.tip import SimulatedTip
 from nanofab_cli.benchmark import campaign
 from nanofab_cli.benchmark.shards import InProcess, Shard, ShardTask, merge, run_shard
@@ -62,3 +64,33 @@ def test_merged_shards_are_one_variant_in_run_order_with_the_showcase_of_run_0()
     assert [r.run for r in merged.runs] == [0, 1, 2, 3, 4]
     assert merged.showcase.run == 0
     assert merged.wall_time_s == max(p.wall_time_s for p in parts)
+
+
+def population_settings(**fields):
+    return campaign.SimulateSettings(runs=5, agent="both", max_episodes=2, seed=4, tips="population", **fields)
+
+
+def test_a_populations_tasks_carry_each_runs_own_tip_whatever_the_shard_count():
+    tips_by_shards = []
+    for shards in (1, 2, 3):
+        settings = population_settings(shards=shards)
+        tasks = campaign.shard_tasks(settings, campaign.campaign_tips(settings))
+        by_run = {run: tip for task in tasks for run, tip in zip(task.runs, task.tips().tips)}
+        tips_by_shards.append([by_run[run] for run in range(5)])
+    assert tips_by_shards[0] == tips_by_shards[1] == tips_by_shards[2]
+    assert len(set(tips_by_shards[0])) == 5  # every run its own tip
+
+
+def test_a_task_with_one_tip_per_run_lifts_each_run_with_its_own():
+    weak, strong = SimulatedTip(strength=0.5), SimulatedTip(strength=6.0, turn_degrees=90.0)
+    task = ShardTask("both", (0, 1), 2, 20, True, (weak, strong))
+    assert task.tips().tips == (weak, strong)
+    assert pickle.loads(pickle.dumps(task)) == task
+    (result,) = InProcess().run([task], lambda number, p: None)
+    assert result.runs[1].n is not None  # the wide corridor is lifted within 20 episodes
+
+
+def test_a_task_with_the_wrong_number_of_tips_is_refused():
+    task = ShardTask("both", (0, 1, 2), 2, 20, True, (SimulatedTip(), SimulatedTip()))
+    with pytest.raises(ValueError, match="2 tips for 3 runs"):
+        task.tips()

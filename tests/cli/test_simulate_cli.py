@@ -77,6 +77,45 @@ def test_bad_input_is_one_line_and_exit_2(args, fragment):
     one_error_line(nanofab("simulate", *args), fragment)
 
 
+@pytest.mark.parametrize("text, fragment", [
+    ("bend_degrees: [90, 10]\n", "bend_degrees: low 90 is above high 10"),
+    ("strength: [0.01, 0.02]\n", "run 0: no tip the lattice can lift in 200 draws"),
+    ("turn: 5\n", "turn: unknown field"),
+])
+def test_a_bad_tip_ranges_file_is_one_line_naming_the_file_and_field(tmp_path, text, fragment):
+    path = tmp_path / "ranges.yaml"
+    path.write_text(text)
+    one_error_line(nanofab("simulate", "--runs", "2", "--tips", str(path)), fragment)
+
+
+def test_the_single_tips_transforms_are_recorded_and_make_it_another_tip(tmp_path):
+    plain, turned = tmp_path / "plain.json", tmp_path / "turned.json"
+    common = ["--runs", "2", "--agent", "both", "--max-episodes", "3", "--seed", "2"]
+    assert nanofab("simulate", *common, "--out", str(plain)).returncode == 0
+    result = nanofab("simulate", *common, "--turn", "90", "--mirror", "--bend", "-30", "--steepness", "1.2",
+                     "--out", str(turned))
+    assert result.returncode == 0, result.stderr
+    assert "steepness 1.2, bent -30°, mirrored, turned 90°" in result.stdout + result.stderr
+    settings = read_results(turned)["settings"]
+    assert (settings["turn_degrees"], settings["mirror"], settings["bend_degrees"], settings["steepness"],
+            settings["tips"]) == (90.0, True, -30.0, 1.2, "single")
+    assert read_results(plain)["variants"][0]["runs"] != read_results(turned)["variants"][0]["runs"]
+
+
+def test_a_population_from_a_ranges_file_records_each_runs_tip(tmp_path):
+    ranges, out = tmp_path / "ranges.yaml", tmp_path / "r.json"
+    ranges.write_text("turn_degrees: [10, 20]\nmirror_probability: 1\nstrength: [2, 3]\n")
+    result = nanofab("simulate", "--runs", "3", "--agent", "both", "--max-episodes", "3", "--tips", str(ranges),
+                     "--out", str(out))
+    assert result.returncode == 0, result.stderr
+    document = read_results(out)
+    assert document["settings"]["tips"] == "population" and document["settings"]["tip_ranges"] == str(ranges)
+    tips = document["population"]["tips"]
+    assert [t["run"] for t in tips] == [0, 1, 2]
+    assert all(10 <= t["turn_degrees"] <= 20 and t["mirror"] and 2 <= t["strength"] <= 3 for t in tips)
+    assert nanofab("report", str(out)).returncode == 0
+
+
 def test_an_unwritable_results_path_is_refused_before_running(tmp_path):
     (tmp_path / "file").write_text("x")
     one_error_line(nanofab("simulate", "--out", str(tmp_path / "file" / "r.json")), "cannot be written")

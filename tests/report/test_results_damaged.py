@@ -36,7 +36,9 @@ def documents():
         "variants": [variant("both", [run_record(0, [12, 25], 3), run_record(1, [20, 5, 8, 21, 96, 30], None)],
                              snapshot_episodes=(1, 2))],
     }
-    return [simulated, hand_made]
+    population = simulation.SimulateSettings(runs=2, max_episodes=2, shards=1, tips="population")
+    drawn = simulation.run(population, simulation.campaign_tips(population)).document()
+    return [simulated, hand_made, drawn]
 
 
 HOSTILE = st.one_of(
@@ -118,6 +120,15 @@ def test_the_real_documents_themselves_are_read(documents, tmp_path):
          ["variants[0].showcase.snapshots", "different sizes"]),
         (lambda d: d.__setitem__("settings", {"max_episodes": "150"}), ["settings.max_episodes", "whole number"]),
         (lambda d: d.__setitem__("settings", {"tip_strength": math.inf}), ["settings.tip_strength", "finite"]),
+        (lambda d: d.__setitem__("settings", {"steepness": 0}), ["settings.steepness", "positive"]),
+        (lambda d: d.__setitem__("settings", {"turn_degrees": 1e6}), ["settings.turn_degrees", "within"]),
+        (lambda d: d.__setitem__("settings", {"mirror": "yes"}), ["settings.mirror", "true or false"]),
+        (lambda d: d.__setitem__("population", {"ranges": {}}), ["population", "missing field 'tips'"]),
+        (lambda d: d.__setitem__("population", {"tips": [{"run": 0}]}), ["population.tips[0]", "missing fields"]),
+        (lambda d: d.__setitem__("population", {"tips": [{"run": 0, "turn_degrees": 0, "mirror": False,
+                                                          "bend_degrees": 0, "steepness": 1, "strength": 1,
+                                                          "redraws": -1}]}),
+         ["population.tips[0].redraws", "from 0 to"]),
     ],
 )
 def test_a_damaged_field_is_named_in_one_line(documents, tmp_path, capsys, change, fragments):
