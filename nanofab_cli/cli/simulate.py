@@ -48,7 +48,7 @@ AGENT_CHOICES = VARIANTS + ("all",)
 def simulate(runs, agent, trajectory, tip_strength, turn_degrees, mirror, bend_degrees, steepness, tips,
              max_episodes, seed, shards, paper_target, out, save_agent) -> None:
     """Run many independent agents at once against the synthetic corridor task."""
-    from drivers.signals import Stopped
+    from drivers.signals import Stopped, stop_signals
     from drivers.simulated.corridor import TrajectoryError
     from nanofab_cli.benchmark import campaign
 
@@ -67,9 +67,12 @@ def simulate(runs, agent, trajectory, tip_strength, turn_degrees, mirror, bend_d
         settings.check_capacity()
         if settings.tips == "population":
             say(f"simulate: drawing the tips of {runs} run(s) from the population (each checked for a path to 14 Å)")
-        tip = campaign.campaign_tips(settings)
+        with stop_signals(_stop):  # drawing 200 tips takes a minute: a stop signal then ends it as during the runs
+            tip = campaign.campaign_tips(settings)
     except (TrajectoryError, ValueError) as exc:  # TipRangesError, UnsolvableRangesError are ValueErrors
         fail(str(exc))
+    except Stopped as stop:
+        fail(f"aborted: {stop}; nothing was written", code=130)
     source = "built-in trajectory" if trajectory is None else str(trajectory)
     if isinstance(tip, campaign.PopulationTips):
         say(f"simulate: {runs} run(s) of {agent}, each with its own tip of the population around the {source} "
@@ -91,6 +94,12 @@ def simulate(runs, agent, trajectory, tip_strength, turn_degrees, mirror, bend_d
         fail(not_written)
     if save_agent is not None and not outcome.saved_agent:
         fail(f"no run succeeded, so no agent was written to {save_agent}", code=1)
+
+
+def _stop(signum: int) -> None:
+    from drivers.signals import Stopped
+
+    raise Stopped(signum)
 
 
 def _write_results(outcome, out: Path) -> str | None:

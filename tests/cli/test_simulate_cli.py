@@ -354,3 +354,19 @@ def test_the_seed_bound_is_the_one_simulate_checks():
         SimulateSettings(runs=1, seed=params.SEED_MAX + 1)
     with pytest.raises(ValueError, match="finite"):
         SimulateSettings(runs=1, tip_strength=math.inf)
+
+
+def test_ctrl_c_while_the_population_is_drawn_is_one_line_and_writes_nothing(tmp_path):
+    out = tmp_path / "r.json"
+    process = subprocess.Popen([sys.executable, "-m", "nanofab_cli", "simulate", "--runs", "400", "--agent", "both",
+                                "--tips", "population", "--out", str(out)],
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 60
+    while "drawing the tips" not in (line := process.stdout.readline()) and time.monotonic() < deadline:
+        pass
+    time.sleep(1.0)
+    process.send_signal(signal.SIGINT)
+    _, err = process.communicate(timeout=60)
+    assert process.returncode == 130
+    assert err.strip() == "nanofab: error: aborted: interrupted (Ctrl-C); nothing was written"
+    assert not out.exists()
