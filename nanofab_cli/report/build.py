@@ -74,10 +74,10 @@ def write_figures(stats: ReportStatistics, out_dir: Path) -> list[Path]:
         "early_ruptures": lambda: maps.early_ruptures_figure(stats.groups),
     }
     if stats.group_label == "agent variant":  # a simulate results file: its settings describe the tip
-        tip, note = corridor.tip_of_settings(stats.settings)
+        tip, what, note = corridor.tip_of_results(stats.settings, stats.population)
         if tip is not None:
             drawn["corridor"] = lambda: corridor.corridor_figure(corridor.corridor_sections(tip),
-                                                                 f"The corridor the runs lifted in: {tip.describe()}")
+                                                                 f"The corridor of {what}: {tip.describe()}")
         else:
             stats.notes.append(note)
     if stats.showcase is not None:

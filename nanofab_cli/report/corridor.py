@@ -20,7 +20,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from drivers import task
-from drivers.simulated.tip import SimulatedTip
+from drivers.simulated.tip import TRANSFORMS, SimulatedTip
 
 CUT_STEP_ANGSTROM = 0.1
 FOOTPRINT_STEP_ANGSTROM = 0.2
@@ -101,18 +101,28 @@ def corridor_sections(tip: SimulatedTip, cut_step: float = CUT_STEP_ANGSTROM,
     return CorridorSections(d, z, u, along, x, y, slices, path, np.linalg.norm(path[:, :2], axis=1))
 
 
-def tip_of_settings(settings: dict[str, Any]) -> tuple[SimulatedTip | None, str | None]:
-    """The simulated tip a results file's settings describe, or None and why its corridor is not drawn."""
+def tip_of_results(settings: dict[str, Any], population: dict[str, Any] | None = None
+                   ) -> tuple[SimulatedTip | None, str | None, str | None]:
+    """The simulated tip a results file describes, what it is, or None and why its corridor is not drawn.
+
+    A single tip is the one its settings describe (trajectory, strength and transforms); in a population
+    every run had its own, and run 0's is drawn. Returns (tip, what it is, note)."""
     strength = settings.get("tip_strength", 1.0)
-    trajectory = settings.get("trajectory")
+    transforms = {name: settings[name] for name in TRANSFORMS if name in settings}
+    what = "the tip the runs lifted with"
+    if settings.get("tips") == "population" and population:
+        first = min(population.get("tips") or [{}], key=lambda tip: tip.get("run", 0))
+        if "strength" not in first:
+            return None, None, "the population's tips are not recorded; no corridor is drawn"
+        strength = first["strength"]
+        transforms = {name: first[name] for name in TRANSFORMS if name in first}
+        what = "run 0's tip (each run had its own)"
     if not isinstance(strength, (int, float)) or isinstance(strength, bool) or not strength > 0:
-        return None, "the results name no usable tip strength; the corridor is not drawn"
-    if trajectory is None:
-        return SimulatedTip(strength=float(strength)), None
+        return None, None, "the results name no usable tip strength; the corridor is not drawn"
     try:
-        return SimulatedTip.load(trajectory, float(strength)), None
+        return SimulatedTip.load(settings.get("trajectory"), float(strength), **transforms), what, None
     except (ValueError, OSError) as exc:  # TrajectoryError is a ValueError
-        return None, f"the corridor is not drawn: its trajectory could not be read again ({exc})"
+        return None, None, f"the corridor is not drawn: its tip could not be made again ({exc})"
 
 
 def corridor_figure(sections: CorridorSections, title: str):

@@ -133,6 +133,8 @@ class ReportStatistics:
     """What a group is, for axis labels and table headers ("agent variant", "tip")."""
     notes: list[str] = field(default_factory=list)
     """What the reader should know about what was not drawn (a kind of agent without a figure)."""
+    population: dict[str, Any] | None = None
+    """A simulate file's population (each run's own tip), for the corridor figure; None for a single tip."""
 
     def as_dict(self) -> dict[str, Any]:
         """Plain JSON data; the showcase only by name and episodes (its weights stay in the source)."""

@@ -66,7 +66,9 @@ def from_results_file(path: Path) -> ReportStatistics:
     # read_results has checked every field used here, so what remains are the statistics' own refusals.
     try:
         groups, showcase = simulate_groups(document)
-        return report_statistics(groups, str(path), showcase, document.get("settings") or {})
+        stats = report_statistics(groups, str(path), showcase, document.get("settings") or {})
+        stats.population = document.get("population")
+        return stats
     except ReportError as exc:
         raise ReportError(f"{path}: {exc}") from None
 

@@ -45,8 +45,28 @@ def test_the_slices_hold_on_the_path_and_not_across_the_axis_from_it():
     assert holds_at(1.0, 0.0, 0.0)
 
 
-def test_the_tip_of_a_results_files_settings(tmp_path):
-    tip, note = corridor.tip_of_settings({"trajectory": None, "tip_strength": 1.5})
-    assert note is None and tip == SimulatedTip(strength=1.5)
-    tip, note = corridor.tip_of_settings({"trajectory": str(tmp_path / "gone.txt"), "tip_strength": 1.0})
-    assert tip is None and "could not be read again" in note and "gone.txt" in note
+def test_the_tip_of_a_results_file(tmp_path):
+    tip, what, note = corridor.tip_of_results({"trajectory": None, "tip_strength": 1.5, "turn_degrees": 30.0,
+                                               "mirror": True})
+    assert note is None and tip == SimulatedTip(strength=1.5, turn_degrees=30.0, mirror=True)
+    population = {"tips": [{"run": 1, "strength": 0.9, "turn_degrees": 10.0, "mirror": False, "bend_degrees": 0.0,
+                            "steepness": 1.0, "redraws": 0},
+                           {"run": 0, "strength": 1.1, "turn_degrees": 200.0, "mirror": True, "bend_degrees": 45.0,
+                            "steepness": 1.2, "redraws": 1}]}
+    tip, what, note = corridor.tip_of_results({"trajectory": None, "tips": "population"}, population)
+    assert tip == SimulatedTip(strength=1.1, turn_degrees=200.0, mirror=True, bend_degrees=45.0, steepness=1.2)
+    assert "run 0" in what
+    tip, what, note = corridor.tip_of_results({"trajectory": str(tmp_path / "gone.txt"), "tip_strength": 1.0})
+    assert tip is None and "could not be made again" in note and "gone.txt" in note
+
+
+def test_the_cut_of_a_bent_tip_turns_with_its_heading_and_keeps_the_path_inside():
+    sections = corridor.corridor_sections(SimulatedTip(bend_degrees=90.0))
+    z, u = sections.z_angstrom, sections.heading_xy
+    low, high = np.argmin(np.abs(z - 4.0)), np.argmin(np.abs(z - 13.0))
+    turned = np.degrees(np.arccos(np.clip(u[low] @ u[high], -1.0, 1.0)))
+    assert 55.0 < turned < 90.0  # about 90° * 9/11 between the two heights
+    for z_level in (6.0, 10.0, 13.0):
+        k = int(np.argmin(np.abs(z - z_level)))
+        on_path = np.interp(z_level, sections.path[:, 2], sections.path_d_angstrom)
+        assert sections.along_path[k, np.argmin(np.abs(sections.d_angstrom - on_path))]
