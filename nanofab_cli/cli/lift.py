@@ -55,6 +55,13 @@ class ScriptOperator:
               help="Simulated microscope: corridor around this recorded trajectory (x y z in Å).")
 @click.option("--tip-strength", type=params.TIP_STRENGTH, default=1.0, show_default=True,
               help="Simulated microscope: multiplies both hose radii.")
+@click.option("--turn", "turn_degrees", type=params.ANGLE, default=0.0, show_default=True, metavar="DEG",
+              help="Simulated microscope: the tip's trajectory turned about the z axis by DEG.")
+@click.option("--mirror", is_flag=True, help="Simulated microscope: the tip's trajectory mirrored in x = 0.")
+@click.option("--bend", "bend_degrees", type=params.ANGLE, default=0.0, show_default=True, metavar="DEG",
+              help="Simulated microscope: the heading turns by DEG in all between z = 3 and 14 Å.")
+@click.option("--steepness", type=params.STEEPNESS, default=1.0, show_default=True,
+              help="Simulated microscope: lateral distances from the z axis scaled by this.")
 @click.option("--seed", type=params.SEED, default=0, show_default=True, help="Makes a simulated lift repeatable.")
 @click.option("--max-episodes", type=params.EPISODES, default=150, show_default=True,
               help="Episodes before the experiment counts as an agent failure.")
@@ -63,8 +70,8 @@ class ScriptOperator:
 @click.option("--dry-run", is_flag=True, help="Real instruments: log every command that would be sent, send none.")
 @click.option("--on-pause", type=click.Choice(["quit", "resume", "discard"]), default="quit", show_default=True,
               help="Without a terminal: what a pause does.")
-def lift(tip, agent, replace_memory, profiles_root, station, trajectory, tip_strength, seed, max_episodes,
-         log_path, dry_run, on_pause) -> None:
+def lift(tip, agent, replace_memory, profiles_root, station, trajectory, tip_strength, turn_degrees, mirror,
+         bend_degrees, steepness, seed, max_episodes, log_path, dry_run, on_pause) -> None:
     """Lift one molecule out of the layer with the tip's agent (one experiment of several episodes)."""
     from drivers.errors import DriverError
     from drivers.signals import stop_signals
@@ -75,11 +82,12 @@ def lift(tip, agent, replace_memory, profiles_root, station, trajectory, tip_str
 
     interactive = sys.stdin.isatty() and sys.stdout.isatty()
     request = session.LiftRequest(tip, profiles_root, agent, replace_memory, station, trajectory, tip_strength,
-                                  seed, max_episodes, log_path, dry_run)
+                                  turn_degrees, mirror, bend_degrees, steepness, seed, max_episodes, log_path, dry_run)
     try:
         target = session.station_for(request)
         if station is None:
-            console.print(f"lift: on the simulated microscope (no --station given; seed {seed})")
+            console.print(f"lift: on the simulated microscope (no --station given; {target.tip.describe()}; seed {seed})",
+                          markup=False)
         try:
             opened = session.open_tip(request)
         except session.MemoryExistsError as exc:

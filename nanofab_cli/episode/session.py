@@ -45,6 +45,11 @@ class LiftRequest:
     station: Path | None = None
     trajectory: Path | None = None
     tip_strength: float = 1.0
+    turn_degrees: float = 0.0
+    """The simulated microscope's tip: its trajectory turned about z (SimulatedTip); so are the next three."""
+    mirror: bool = False
+    bend_degrees: float = 0.0
+    steepness: float = 1.0
     seed: int = 0
     max_episodes: int = DEFAULT_MAX_EPISODES
     log_path: Path | None = None
@@ -133,6 +138,8 @@ def open_tip(request: LiftRequest) -> OpenedTip:
             notes.append(f"tip {request.tip}: resuming experiment {running['number']} at episode {done + 1}")
         else:
             experiment = new_experiment(memory)
+            if request.station is None:  # which simulated tip the experiment lifted with
+                experiment["settings"] = {"simulated_tip": simulated_tip_record(request)}
             notes.append(f"tip {request.tip}: experiment {experiment['number']} "
                          f"(memory of {len(memory.episodes)} episode(s))")
         store.save(memory)
@@ -148,7 +155,20 @@ def station_for(request: LiftRequest):
         from drivers.station import load_station  # real instruments: see drivers/station.py
 
         return load_station(request.station)
-    return SimulatedStation(tip=SimulatedTip.load(request.trajectory, request.tip_strength), seed=request.seed)
+    return SimulatedStation(tip=simulated_tip(request), seed=request.seed)
+
+
+def simulated_tip(request: LiftRequest) -> SimulatedTip:
+    """The simulated microscope's tip the request describes: trajectory, strength and transforms."""
+    return SimulatedTip.load(request.trajectory, request.tip_strength, turn_degrees=request.turn_degrees,
+                             mirror=request.mirror, bend_degrees=request.bend_degrees, steepness=request.steepness)
+
+
+def simulated_tip_record(request: LiftRequest) -> dict[str, Any]:
+    """What an experiment on the simulated microscope records of its tip (the experiment's settings)."""
+    return {"trajectory": None if request.trajectory is None else str(request.trajectory),
+            "tip_strength": request.tip_strength, "turn_degrees": request.turn_degrees, "mirror": request.mirror,
+            "bend_degrees": request.bend_degrees, "steepness": request.steepness, "seed": request.seed}
 
 
 class StepLog:

@@ -174,3 +174,25 @@ def test_a_lift_started_with_sighup_ignored_as_by_nohup_outlives_its_terminal(tm
     assert process.returncode in (0, 1), err  # the experiment ran to its end
     assert err == ""
     assert TipStore.for_tip(tmp_path, "N").load().experiments[-1]["state"] in ("success", "limit")
+
+
+def test_the_simulated_microscopes_tip_takes_the_transforms_and_the_experiment_records_them(tmp_path):
+    plain = nanofab("lift", "--tip", "P", "--agent", "fresh", "--profiles", str(tmp_path), "--seed", "3",
+                    "--tip-strength", "2.5", "--max-episodes", "2")
+    turned = nanofab("lift", "--tip", "T", "--agent", "fresh", "--profiles", str(tmp_path), "--seed", "3",
+                     "--tip-strength", "2.5", "--max-episodes", "2", "--turn", "90", "--mirror", "--bend", "30",
+                     "--steepness", "1.2")
+    assert plain.returncode in (0, 1) and turned.returncode in (0, 1), turned.stderr  # 1: no success in 2 episodes
+    assert "turned 90°" in turned.stdout and "mirrored" in turned.stdout
+    recorded = TipStore.for_tip(tmp_path, "T").load().experiments[-1]["settings"]["simulated_tip"]
+    assert (recorded["turn_degrees"], recorded["mirror"], recorded["bend_degrees"], recorded["steepness"]) == \
+        (90.0, True, 30.0, 1.2)
+    paths = [[e["trajectory"] for e in TipStore.for_tip(tmp_path, tip).load().episodes] for tip in ("P", "T")]
+    assert paths[0] != paths[1]  # the same agent and seed, another corridor
+
+
+def test_a_transform_of_the_simulated_tip_that_is_not_a_number_is_one_line(tmp_path):
+    result = nanofab("lift", "--tip", "T", "--agent", "fresh", "--profiles", str(tmp_path), "--turn", "north")
+    assert result.returncode == 2
+    one_error_line(result, "--turn")
+    assert not (tmp_path / "tips" / "T").exists()
