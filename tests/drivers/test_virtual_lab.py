@@ -201,14 +201,19 @@ def test_move_beyond_a_limit_is_refused_and_nothing_is_written(lab, tmp_path):
 
 def test_ctrl_c_in_the_middle_of_a_ramp_still_ends_at_zero(tmp_path):
     calls = []
+    moving = False
 
-    def sleep(seconds):
-        calls.append(seconds)
-        if len(calls) == 5:
-            raise KeyboardInterrupt
+    def sleep(seconds):  # the pacing's waits during the move: Ctrl-C arrives at the third
+        if moving:
+            calls.append(seconds)
+            if len(calls) == 3:
+                raise KeyboardInterrupt
 
-    with VirtualLab(fast_station()).start() as lab:
+    # At 1 V/s every 0.01 V step waits 10 ms for the slew, and this sleep returns at once: the pacing
+    # sleeps before every write of the ramp, however fast or slow the machine (at 1000 V/s it might not).
+    with VirtualLab(fast_station(slew_volts_per_s=1.0)).start() as lab:
         microscope = open_microscope(lab.station, audit_path=tmp_path / "audit.log", sleep=sleep)
+        moving = True
         with pytest.raises(KeyboardInterrupt):
             try:
                 microscope.positioner.move_to((0.0, 0.0, 1.0))
