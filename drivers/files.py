@@ -32,6 +32,21 @@ class FileTooLargeError(OSError):
         self.size, self.limit = size, limit
 
 
+def refusal(exc: OSError, path: Path | str, noun: str, remedy: str) -> str:
+    """One line saying why read_regular_file refused `path`, a `noun` ("results file"), with what to give instead.
+
+    The size of a file too large is in MB when its bound is (a MB or more), else in bytes."""
+    if isinstance(exc, FileNotFoundError):
+        return f"{path}: no such {noun}"
+    if isinstance(exc, NotRegularFileError):
+        return f"{path}: not a regular file; {remedy}"
+    if isinstance(exc, FileTooLargeError):
+        if exc.limit >= 2**20:
+            return f"{path}: {exc.size / 2**20:.0f} MB, more than a {noun} may be ({exc.limit / 2**20:.0f} MB)"
+        return f"{path}: {exc.size} bytes, more than a {noun} may be ({exc.limit} bytes)"
+    return f"{path}: cannot be read ({exc.strerror or exc.__class__.__name__})"
+
+
 def named(exc: OSError, path: Path | str) -> OSError:
     """`exc` again, with `path` as its filename (and its errno, so FileNotFoundError stays one)."""
     return OSError(exc.errno, exc.strerror or str(exc), str(path))

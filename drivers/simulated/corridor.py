@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from drivers.files import FileTooLargeError, NotRegularFileError, read_regular_file
+from drivers.files import read_regular_file, refusal
 
 R_LOW_ANGSTROM = 0.75
 R_UP_ANGSTROM = 1.75
@@ -112,15 +112,8 @@ def load_trajectory(path: str | Path) -> np.ndarray:
 def _read_text(path: Path) -> str:
     try:
         data = read_regular_file(path, follow_links=True, max_bytes=MAX_TRAJECTORY_BYTES)
-    except FileNotFoundError:
-        raise TrajectoryError(f"{path}: no such trajectory file") from None
-    except NotRegularFileError:
-        raise TrajectoryError(f"{path}: not a regular file; give a text file of x y z columns") from None
-    except FileTooLargeError as exc:
-        raise TrajectoryError(f"{path}: {exc.size / 2**20:.0f} MB, more than a trajectory file may be "
-                              f"({MAX_TRAJECTORY_BYTES / 2**20:.0f} MB)") from None
     except OSError as exc:
-        raise TrajectoryError(f"{path}: cannot be read ({exc.strerror or exc.__class__.__name__})") from None
+        raise TrajectoryError(refusal(exc, path, "trajectory file", "give a text file of x y z columns")) from None
     try:
         return data.decode("utf-8")
     except UnicodeDecodeError:

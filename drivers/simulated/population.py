@@ -27,7 +27,7 @@ import numpy as np
 import yaml
 
 from drivers import yamlfile
-from drivers.files import FileTooLargeError, NotRegularFileError, read_regular_file
+from drivers.files import read_regular_file, refusal
 from drivers.simulated.solvability import is_solvable
 from drivers.simulated.tip import SimulatedTip
 
@@ -115,14 +115,8 @@ def load_ranges(path: str | Path) -> TipRanges:
     path = Path(path)
     try:
         data = read_regular_file(path, follow_links=True, max_bytes=MAX_RANGES_BYTES)
-    except FileNotFoundError:
-        raise TipRangesError(f"{path}: no such tip ranges file") from None
-    except NotRegularFileError:
-        raise TipRangesError(f"{path}: not a regular file; give a YAML file of tip ranges") from None
-    except FileTooLargeError as exc:
-        raise TipRangesError(f"{path}: {exc.size} bytes, more than a tip ranges file may be ({MAX_RANGES_BYTES})") from None
     except OSError as exc:
-        raise TipRangesError(f"{path}: cannot be read ({exc.strerror or exc.__class__.__name__})") from None
+        raise TipRangesError(refusal(exc, path, "tip ranges file", "give a YAML file of tip ranges")) from None
     try:
         document = yamlfile.load(data.decode("utf-8"))
     except UnicodeDecodeError:

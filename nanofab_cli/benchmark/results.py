@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING, Any, Sequence
 
 import numpy as np
 
-from drivers.files import FileTooLargeError, NotRegularFileError, read_regular_file
+from drivers.files import read_regular_file, refusal
 from drivers.simulated.population import MAX_ANGLE_DEGREES, MAX_DRAWS, MAX_STEEPNESS, MAX_STRENGTH  # a tip's bounds
 from nanofab_cli.agent import kinds
 from nanofab_cli.files import write_atomically
@@ -121,15 +121,8 @@ def read_results(path: Path) -> dict[str, Any]:
 def _read_regular_file(path: Path) -> bytes:
     try:
         return read_regular_file(path, follow_links=True, max_bytes=MAX_RESULTS_BYTES)
-    except FileNotFoundError:
-        raise ResultsError(f"{path}: no such results file") from None
-    except NotRegularFileError:
-        raise ResultsError(f"{path}: not a regular file; give the results file of `nanofab simulate --out`") from None
-    except FileTooLargeError as exc:
-        raise ResultsError(f"{path}: {exc.size / 2**20:.0f} MB, more than a results file may be "
-                           f"({MAX_RESULTS_BYTES / 2**20:.0f} MB)") from None
     except OSError as exc:
-        raise ResultsError(f"{path}: cannot be read ({exc.strerror or exc.__class__.__name__})") from None
+        raise ResultsError(refusal(exc, path, "results file", "give the results file of `nanofab simulate --out`")) from None
 
 
 def _parse(path: Path, data: bytes) -> Any:

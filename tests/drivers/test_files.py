@@ -58,3 +58,24 @@ def test_a_missing_file_is_a_file_not_found_error_naming_it(tmp_path):
     with pytest.raises(FileNotFoundError) as caught:
         read_regular_file(tmp_path / "none")
     assert caught.value.filename == str(tmp_path / "none")
+
+
+def test_a_refusal_is_one_line_that_names_the_file_and_what_to_give(tmp_path):
+    from drivers.files import refusal
+
+    def refused(path, **kwargs):
+        try:
+            read_regular_file(path, **kwargs)
+        except OSError as exc:
+            return refusal(exc, path, "results file", "give a results file")
+        raise AssertionError("read")
+
+    big = tmp_path / "big"
+    big.write_bytes(b"x" * (3 * 2**20))
+    assert refused(tmp_path / "none") == f"{tmp_path / 'none'}: no such results file"
+    assert refused(tmp_path) == f"{tmp_path}: not a regular file; give a results file"
+    assert refused(big, max_bytes=2**20) == f"{big}: 3 MB, more than a results file may be (1 MB)"
+    assert refused(big, max_bytes=1000) == f"{big}: {3 * 2**20} bytes, more than a results file may be (1000 bytes)"
+    link = tmp_path / "link"
+    link.symlink_to(big)
+    assert refused(link).startswith(f"{link}: cannot be read (")
