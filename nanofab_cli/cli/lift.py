@@ -55,13 +55,7 @@ class ScriptOperator:
               help="Simulated microscope: corridor around this recorded trajectory (x y z in Å).")
 @click.option("--tip-strength", type=params.TIP_STRENGTH, default=1.0, show_default=True,
               help="Simulated microscope: multiplies both hose radii.")
-@click.option("--turn", "turn_degrees", type=params.ANGLE, default=0.0, show_default=True, metavar="DEG",
-              help="Simulated microscope: the tip's trajectory turned about the z axis by DEG.")
-@click.option("--mirror", is_flag=True, help="Simulated microscope: the tip's trajectory mirrored in x = 0.")
-@click.option("--bend", "bend_degrees", type=params.ANGLE, default=0.0, show_default=True, metavar="DEG",
-              help="Simulated microscope: the heading turns by DEG in all between z = 3 and 14 Å.")
-@click.option("--steepness", type=params.STEEPNESS, default=1.0, show_default=True,
-              help="Simulated microscope: lateral distances from the z axis scaled by this.")
+@params.tip_transform_options(prefix="Simulated microscope: ")
 @click.option("--seed", type=params.SEED, default=0, show_default=True, help="Makes a simulated lift repeatable.")
 @click.option("--max-episodes", type=params.EPISODES, default=150, show_default=True,
               help="Episodes before the experiment counts as an agent failure.")

@@ -142,40 +142,41 @@ class Count(click.ParamType):
         return number
 
 
-class FinitePositive(click.ParamType):
-    """A finite number above 0 and at most `maximum`: NaN and infinities are refused, not passed on to numpy."""
-
-    name = "number"
-
-    def __init__(self, maximum: float):
-        self.maximum = maximum
-
-    def convert(self, value, param, ctx):
-        try:
-            number = float(value)
-        except (TypeError, ValueError):
-            self.fail(f"{value!r} is not a number", param, ctx)
-        if not (math.isfinite(number) and 0 < number <= self.maximum):
-            self.fail(f"must be a finite positive number of at most {self.maximum:g}, got {value}", param, ctx)
-        return number
-
-
 class FiniteNumber(click.ParamType):
-    """A finite number from `minimum` to `maximum` (an angle, say)."""
+    """A finite number from `minimum` to `maximum` (an angle, say): NaN and infinities are refused, not passed on."""
 
     name = "number"
 
     def __init__(self, minimum: float, maximum: float):
         self.minimum, self.maximum = minimum, maximum
 
+    def accepts(self, number: float) -> bool:
+        return math.isfinite(number) and self.minimum <= number <= self.maximum
+
+    def bounds(self) -> str:
+        return f"a finite number from {self.minimum:g} to {self.maximum:g}"
+
     def convert(self, value, param, ctx):
         try:
             number = float(value)
         except (TypeError, ValueError):
             self.fail(f"{value!r} is not a number", param, ctx)
-        if not (math.isfinite(number) and self.minimum <= number <= self.maximum):
-            self.fail(f"must be a finite number from {self.minimum:g} to {self.maximum:g}, got {value}", param, ctx)
+        if not self.accepts(number):
+            self.fail(f"must be {self.bounds()}, got {value}", param, ctx)
         return number
+
+
+class FinitePositive(FiniteNumber):
+    """A finite number above 0 and at most `maximum`."""
+
+    def __init__(self, maximum: float):
+        super().__init__(0.0, maximum)
+
+    def accepts(self, number: float) -> bool:
+        return math.isfinite(number) and 0 < number <= self.maximum
+
+    def bounds(self) -> str:
+        return f"a finite positive number of at most {self.maximum:g}"
 
 
 class TipSource(click.ParamType):
@@ -242,6 +243,33 @@ class OneLineText(click.ParamType):
             if character != "\t" and (ord(character) < 0x20 or 0x7F <= ord(character) <= 0x9F):
                 self.fail(f"holds the control character {character!r}; give one line of plain text", param, ctx)
         return text
+
+
+def tip_transform_options(prefix: str = ""):
+    """--turn, --mirror, --bend and --steepness: a simulated tip's transforms (SimulatedTip), for lift and simulate.
+
+    `prefix` starts each help text (lift: "Simulated microscope: "). The values arrive as turn_degrees,
+    mirror, bend_degrees and steepness."""
+
+    def help_(text: str) -> str:
+        return prefix + text if prefix else text[0].upper() + text[1:]
+
+    options = [
+        click.option("--turn", "turn_degrees", type=ANGLE, default=0.0, show_default=True, metavar="DEG",
+                     help=help_("turn the tip's trajectory about the z axis by DEG degrees.")),
+        click.option("--mirror", is_flag=True, help=help_("mirror the tip's trajectory in the plane x = 0 (x becomes -x).")),
+        click.option("--bend", "bend_degrees", type=ANGLE, default=0.0, show_default=True, metavar="DEG",
+                     help=help_("turn the trajectory's heading with height, by DEG degrees in all between z = 3 and 14 Å.")),
+        click.option("--steepness", type=STEEPNESS, default=1.0, show_default=True,
+                     help=help_("scale the trajectory's lateral distances from the z axis (above 1 it leans more).")),
+    ]
+
+    def decorate(command):
+        for option in reversed(options):  # applied bottom up: listed in this order
+            command = option(command)
+        return command
+
+    return decorate
 
 
 SEED = Count(0, SEED_MAX, why=" (2**63 - 1)")

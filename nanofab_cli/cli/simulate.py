@@ -22,13 +22,7 @@ AGENT_CHOICES = VARIANTS + ("all",)
               help="Recorded successful trajectory (columns x y z in Å) to build the corridor around.")
 @click.option("--tip-strength", type=params.TIP_STRENGTH, default=1.0, show_default=True,
               help="Multiplies both hose radii: strong tips above 1, weak below.")
-@click.option("--turn", "turn_degrees", type=params.ANGLE, default=0.0, show_default=True, metavar="DEG",
-              help="Turn the tip's trajectory about the z axis by DEG degrees.")
-@click.option("--mirror", is_flag=True, help="Mirror the tip's trajectory in the plane x = 0 (x becomes -x).")
-@click.option("--bend", "bend_degrees", type=params.ANGLE, default=0.0, show_default=True, metavar="DEG",
-              help="Turn the trajectory's heading with height, by DEG degrees in all between z = 3 and 14 Å.")
-@click.option("--steepness", type=params.STEEPNESS, default=1.0, show_default=True,
-              help="Scale the trajectory's lateral distances from the z axis (above 1 it leans more).")
+@params.tip_transform_options()
 @click.option("--tips", type=params.TIPS, default="single", show_default=True,
               help="single: every run lifts with the tip above. population: each run its own tip, drawn with its "
                    "seed (any turn, mirrored half the time, bend within ±120°, steepness 0.7-1.3, strength 0.8-1.2; "
