@@ -19,6 +19,7 @@ from drivers.current_readout import CurrentReadout
 from drivers.protocols import JunctionReadout, Positioner, SetpointSource
 from drivers.safety import Axis, ChannelLimits, OffsetEnvelope, PiezoPositioner
 from drivers.simulated.junction import SimulatedJunction, SimulatedReadout, SimulatedSource
+from drivers.simulated.nonstationary import Nonstationarity
 from drivers.simulated.tip import SimulatedTip
 from drivers.station import FixedGain, InstrumentConfig, StationConfig
 from drivers.transport import DryRunTransport, SerialTransport, VisaTransport, check_identity, resource_manager
@@ -41,6 +42,8 @@ class SimulatedStation:
 
     tip: SimulatedTip = SimulatedTip()
     seed: int = 0
+    nonstationarity: Nonstationarity | None = None
+    """How its tip changes and drifts (`drivers/simulated/nonstationary.py`); None: it does not."""
     sleep: Callable[[float], None] = field(default=lambda seconds: None, compare=False)
 
 
@@ -58,6 +61,12 @@ class ConnectedMicroscope:
     """Released after the sources: the readout's instruments, the audit log."""
     settings: dict[str, Any] = field(default_factory=dict)
     """What was found and set at connect (identities, amplifier gain, audit log), for the run's record."""
+    changes_of_tip: Callable[[], list[dict]] | None = None
+    """The simulated microscope's record of its tip's changes; None for instruments (they cannot know)."""
+
+    def tip_changes(self) -> list[dict]:
+        """The changes of the apex since the last call, if the microscope knows them (a simulated one); else []."""
+        return [] if self.changes_of_tip is None else self.changes_of_tip()
 
     def close(self) -> None:
         """Return the offsets to the origin, then release the instruments (each, even if one fails)."""
@@ -79,7 +88,7 @@ class ConnectedMicroscope:
 
 def open_simulated(station: SimulatedStation) -> ConnectedMicroscope:
     """The simulated microscope, through the same envelope and positioner as real instruments."""
-    junction = SimulatedJunction(station.tip, seed=station.seed)
+    junction = SimulatedJunction(station.tip, seed=station.seed, nonstationarity=station.nonstationarity)
     source = SimulatedSource(junction, SIMULATED_ANGSTROM_PER_VOLT)
     envelope = OffsetEnvelope(source, SIMULATED_LIMITS, sleep=station.sleep)
     axes = {a: Axis(a, SIMULATED_ANGSTROM_PER_VOLT[a]) for a in ("x", "y", "z")}
@@ -89,6 +98,7 @@ def open_simulated(station: SimulatedStation) -> ConnectedMicroscope:
         description=f"simulated microscope ({station.tip.describe()}, seed {station.seed})",
         simulated=True,
         sources=[source],
+        changes_of_tip=junction.tip_changes,
     )
 
 

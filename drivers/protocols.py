@@ -86,3 +86,6 @@ class Microscope(Protocol):
     description: str
     """What it is, for the run's record: the simulated tip, or the station and its instruments."""
 
+    def tip_changes(self) -> list[dict]:
+        """The changes of the apex since the last call that the microscope knows of: only a simulated one does."""
+

@@ -5,7 +5,10 @@ It reports a current, never a verdict. While the bond holds, the current falls s
 after a rupture it is 100 times lower. The molecule drops back into the layer on rupture, and the
 bond re-forms when the tip is back at the origin. At every position the tip is moved through, the
 tip's corridor (`drivers/simulated/tip.py`, the same as the batched simulator's) decides whether the
-bond holds, and the task (`drivers/task.py`) whether the molecule is lifted out of the layer.
+bond holds, and the task (`drivers/task.py`) whether the molecule is lifted out of the layer. The tip may
+change before an episode (an episode starts when the tip leaves the origin) and drift during one, as the
+batched simulator's (`nonstationary.py`); the junction says which changes happened (`tip_changes`), for
+the record of a rehearsal, never to the agent.
 """
 
 from __future__ import annotations
@@ -17,6 +20,7 @@ import numpy as np
 
 from drivers import task
 from drivers.protocols import Position
+from drivers.simulated.nonstationary import Nonstationarity
 from drivers.simulated.tip import SimulatedTip, TipBatch
 
 BONDING_RADIUS_ANGSTROM = 0.05
@@ -34,26 +38,45 @@ class JunctionModel:
 class SimulatedJunction:
     """The molecule's state and the current it lets through, given where the tip is."""
 
-    def __init__(self, tip: SimulatedTip = SimulatedTip(), seed: int = 0, model: JunctionModel = JunctionModel()):
-        self.tips = TipBatch.of(tip, 1)  # one microscope is a batch of one run
+    def __init__(self, tip: SimulatedTip = SimulatedTip(), seed: int = 0, model: JunctionModel = JunctionModel(),
+                 nonstationarity: Nonstationarity | None = None):
+        # One microscope is a batch of one run (run 0 of its seed's streams, if its tip changes or drifts).
+        self.tips = TipBatch.of(tip, 1) if nonstationarity is None else TipBatch.changing([tip], [0], nonstationarity)
         self.model = model
         self.rng = np.random.default_rng(seed)
         self.bonded = True
         self.lifted = False
         self.position: Position = (0.0, 0.0, 0.0)
+        self._at_origin = True
+        self._changes_told = 0
 
     def tip_moved(self, position: Position) -> None:
-        """Update the bond for a tip now at `position` (Å)."""
+        """Update the bond for a tip now at `position` (Å).
+
+        The tip leaving the origin, where the bond is made, starts an episode: a changing tip may change then."""
         self.position = position
         if math.dist(position, (0.0, 0.0, 0.0)) <= BONDING_RADIUS_ANGSTROM:
             self.bonded, self.lifted = True, False
-        elif self.bonded and not self.lifted:
+            self._at_origin = True
+            return
+        if self._at_origin:
+            self._at_origin = False
+            self.tips.start_episode()
+        if self.bonded and not self.lifted:
             holds = bool(self.tips.bond_holds(np.asarray(position, dtype=float)[None])[0])
             outcome = task.step_outcome(holds, position[2])
             if outcome is task.StepOutcome.RUPTURE:
                 self.bonded = False
             elif outcome is task.StepOutcome.SUCCESS:
                 self.lifted = True  # out of the layer: the molecule hangs on the tip from now on
+
+    def tip_changes(self) -> list[dict]:
+        """The changes of the apex since the last call (`nonstationary.RunHistory.changes`), oldest first."""
+        if self.tips.histories is None:
+            return []
+        changes = self.tips.histories[0].changes
+        new, self._changes_told = changes[self._changes_told:], len(changes)
+        return [dict(change) for change in new]
 
     def current(self) -> float:
         """One noisy current reading in A."""

@@ -8,8 +8,9 @@ every run at once, whether the tip-molecule bond holds where its tip is. The bat
 all its runs, the simulated microscope (`SimulatedJunction`, the virtual lab) for its one (runs = 1).
 
 A batch's runs share one tip, or each has its own (a population, `population.py`: a TipBatch of
-different tips); a tip never changes during a run today. Tips that change between episodes, or drift, a TipBatch that is told
-when an episode starts and how far each tip has gone: both fit behind `bond_holds`.
+different tips). A batch may also change and drift (`nonstationary.py`): it is told when each run's episode
+starts (`start_episode`), and each run's tip may then be replaced by a neighbour, and its true position
+drift from the commanded one; both stay behind `bond_holds`, so that whoever asks knows neither.
 """
 
 from __future__ import annotations
@@ -17,12 +18,15 @@ from __future__ import annotations
 import numbers
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Sequence
+from typing import TYPE_CHECKING, Sequence
 
 import numpy as np
 
 from drivers.simulated.corridor import Corridor, builtin_trajectory, load_trajectory
 from drivers.simulated.transforms import transform_trajectory
+
+if TYPE_CHECKING:
+    from drivers.simulated.nonstationary import Nonstationarity, RunHistory
 
 TRANSFORMS = ("turn_degrees", "mirror", "bend_degrees", "steepness")
 """The transform fields of a tip, as they are recorded (results, profiles)."""
@@ -126,10 +130,19 @@ class SimulatedTip:
 
 
 class TipBatch:
-    """The tips of a batch of runs, row for row (rows as in the agent's batch): does each run's bond hold?"""
+    """The tips of a batch of runs, row for row (rows as in the agent's batch): does each run's bond hold?
 
-    def __init__(self, tips: Sequence[SimulatedTip]):
+    Without histories the tips never change. With a history per run (`changing`), `start_episode` lets each
+    run's apex change and its drift heading move, and `bond_holds` asks at the true positions."""
+
+    def __init__(self, tips: Sequence[SimulatedTip], histories: Sequence[RunHistory] | None = None):
         self.tips = tuple(tips)
+        self.histories = None if histories is None else list(histories)
+        if self.histories is not None and len(self.histories) != len(self.tips):
+            raise ValueError(f"{len(self.histories)} histories for {len(self.tips)} tips")
+        self._group()
+
+    def _group(self) -> None:
         # The distinct tips, and each row's among them: the rows of one tip are asked in one vectorised call.
         self._distinct: list[SimulatedTip] = []
         number: dict[int, int] = {}
@@ -144,18 +157,51 @@ class TipBatch:
         """`runs` runs that all lift with the same tip."""
         return cls([tip] * runs)
 
+    @classmethod
+    def changing(cls, tips: Sequence[SimulatedTip], runs: Sequence[int], model: Nonstationarity) -> "TipBatch":
+        """The tips of the runs numbered `runs` (their streams' numbers), changing and drifting as `model` says.
+
+        A model that changes nothing gives a batch without histories: exactly the stationary one."""
+        from drivers.simulated.nonstationary import RunHistory
+
+        tips = tuple(tips)
+        if len(tips) != len(runs):
+            raise ValueError(f"{len(tips)} tips for {len(runs)} runs")
+        if not model.active:
+            return cls(tips)
+        return cls(tips, [RunHistory(tip, model, int(run)) for tip, run in zip(tips, runs)])
+
     def __len__(self) -> int:
         return len(self.tips)
 
-    def bond_holds(self, positions_angstrom: np.ndarray, rows: np.ndarray | Sequence[int] | None = None) -> np.ndarray:
-        """Where each run's tip is (Å, (len(rows), 3)), for the runs `rows` (default: all): does its bond hold?
+    def start_episode(self, rows: np.ndarray | Sequence[int] | None = None) -> None:
+        """An episode begins for the runs `rows` (default: all): their apex may change, their drift heading moves."""
+        if self.histories is None:
+            return
+        rows = range(len(self.tips)) if rows is None else np.asarray(rows, dtype=np.int64).tolist()
+        changed = False
+        for row in rows:
+            changed |= self.histories[row].start_episode()
+        if changed:
+            self.tips = tuple(history.tip for history in self.histories)
+            self._group()
 
-        A run's answer depends on its own tip and position only, never on the other runs asked with it.
+    def bond_holds(self, positions_angstrom: np.ndarray, rows: np.ndarray | Sequence[int] | None = None) -> np.ndarray:
+        """Where each run's tip is sent (Å, (len(rows), 3)), for the runs `rows` (default: all): does its bond hold?
+
+        A run's answer depends on its own tip and position (and its own drift) only, never on the other runs
+        asked with it.
         """
         positions = np.asarray(positions_angstrom, dtype=float).reshape(-1, 3)
-        which = self._which if rows is None else self._which[np.asarray(rows, dtype=np.int64)]
+        rows = np.arange(len(self.tips)) if rows is None else np.asarray(rows, dtype=np.int64)
+        which = self._which[rows]
         if len(positions) != len(which):
             raise ValueError(f"{len(positions)} positions for {len(which)} runs")
+        if self.histories is not None and len(rows):
+            drift = self.histories[0].model.drift
+            if drift is not None and drift.angstrom_per_step > 0:
+                headings = np.array([self.histories[row].heading for row in rows.tolist()])
+                positions = positions + drift.offset(positions, headings)
         if len(self._distinct) == 1:
             return self._distinct[0].bond_holds(positions)
         holds = np.empty(len(positions), dtype=bool)
@@ -166,5 +212,7 @@ class TipBatch:
         return holds
 
     def select(self, rows: np.ndarray | Sequence[int]) -> "TipBatch":
-        """The tips of the runs `rows` only, in that order."""
-        return TipBatch([self.tips[int(row)] for row in np.asarray(rows, dtype=np.int64)])
+        """The tips of the runs `rows` only, in that order (with their histories)."""
+        rows = np.asarray(rows, dtype=np.int64).tolist()
+        histories = None if self.histories is None else [self.histories[row] for row in rows]
+        return TipBatch([self.tips[row] for row in rows], histories)

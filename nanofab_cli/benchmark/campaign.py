@@ -22,6 +22,7 @@ from typing import Any, Callable, Sequence
 
 from drivers.signals import stop_signals
 from drivers.simulated.corridor import load_trajectory
+from drivers.simulated.nonstationary import Drift, Nonstationarity, TipChanges
 from drivers.simulated.population import DrawnTip, TipRanges, draw_tip, load_ranges
 from drivers.simulated.tip import SimulatedTip
 from nanofab_cli.agent import VARIANTS
@@ -70,6 +71,10 @@ class SimulateSettings:
     """"single": every run lifts with the tip the fields above describe; "population": each run its own, drawn."""
     tip_ranges: Path | None = None
     """The YAML file of the population's ranges; None: the documented defaults (`population.TipRanges`)."""
+    tip_changes: float = 0.0
+    """The probability that a run's apex changes before an episode (`nonstationary.TipChanges`); 0: never."""
+    drift: float = 0.0
+    """How fast a run's true tip drifts from the commanded one, Å per step (`nonstationary.Drift`); 0: not at all."""
 
     def __post_init__(self) -> None:
         if self.runs < 1:
@@ -94,6 +99,7 @@ class SimulateSettings:
             # The transforms describe one tip; a population's tips are drawn from ranges (a --tips FILE).
             raise ValueError(f"{', '.join(self.single_tip_options())} describe the single tip and cannot be combined "
                              f"with --tips population; give their ranges in a --tips FILE")
+        self.nonstationarity()  # a probability outside 0-1 or a drift out of bounds is refused here, in its words
         if self.agent != "all" and self.agent not in VARIANTS:
             raise ValueError(f"unknown agent {self.agent!r}; choose one of {', '.join(VARIANTS)} or all")
 
@@ -110,6 +116,20 @@ class SimulateSettings:
         if per_shard > MAX_RUNS_PER_SHARD:
             raise ValueError(f"--runs {self.runs} in {self.shards} shard(s) is {per_shard} runs per shard, more than "
                              f"{MAX_RUNS_PER_SHARD}; use more --shards")
+
+    def nonstationarity(self) -> Nonstationarity | None:
+        """How the runs' tips change and drift, None if they do not (both 0)."""
+        try:
+            changes = TipChanges(self.tip_changes) if self.tip_changes != 0 else None
+        except ValueError:
+            raise ValueError(f"--tip-changes must be a probability from 0 to 1, got {self.tip_changes}") from None
+        try:
+            drift = Drift(self.drift) if self.drift != 0 else None
+        except ValueError as exc:
+            raise ValueError(f"--drift: {exc}") from None
+        if changes is None and drift is None:
+            return None
+        return Nonstationarity(changes, drift, seed=self.seed)
 
     def single_tip_options(self) -> list[str]:
         """The options of the single tip set to other than their defaults, as the user wrote them."""
@@ -213,6 +233,9 @@ class SimulationOutcome:
         doc["wall_time_s"] = round(self.wall_time_s, 3)
         if self.population is not None:
             doc["population"] = self.population.record()
+        model = self.settings.nonstationarity()
+        if model is not None:
+            doc["nonstationarity"] = model.record()
         return doc
 
     def save(self, path: Path) -> None:
@@ -234,7 +257,7 @@ def shard_tasks(settings: SimulateSettings, tip: SimulatedTip | PopulationTips) 
         runs = tuple(shard.run_ids(settings.runs))
         tips = tip.of_runs(runs) if isinstance(tip, PopulationTips) else tip
         tasks.append(ShardTask(shard.variant, runs, shard.seed(settings.seed), settings.max_episodes,
-                               settings.bounded_target, tips))
+                               settings.bounded_target, tips, settings.nonstationarity()))
     return tasks
 
 

@@ -3,7 +3,8 @@
 `LiftingEnvironment` owns where each run's tip is and whether the run is in an episode; nothing else.
 `reset` starts an episode for chosen runs (every run by default) at the bonding origin; `step` moves
 every run in an episode by its action, and the task (`drivers/task.py`) decides how the step ends, by
-the corridor of the run's tip (`drivers/simulated/tip.py`): a rupture or a success ends the run's
+the corridor of the run's tip (`drivers/simulated/tip.py`; a tip may change between episodes and drift
+during one, `drivers/simulated/nonstationary.py`, which the environment does not see): a rupture or a success ends the run's
 episode and leaves its tip where the episode ended; `select` keeps some runs and drops the others.
 
 It knows no agent and keeps no records: the runner (`benchmark/runner.py`) drives it and does its own
@@ -53,7 +54,10 @@ class LiftingEnvironment:
         return len(self.tips)
 
     def reset(self, rows: torch.Tensor | None = None) -> torch.Tensor:
-        """Start an episode for the runs `rows` (default: every run), their tips at the origin; every run's position."""
+        """Start an episode for the runs `rows` (default: every run), their tips at the origin; every run's position.
+
+        The tips are told (`TipBatch.start_episode`): a changing tip may change now, a drifting one drifts anew."""
+        self.tips.start_episode(None if rows is None else rows.numpy())
         if rows is None:
             self.position = torch.zeros(self.runs, 3, dtype=torch.long)
             self.in_episode = torch.ones(self.runs, dtype=torch.bool)

@@ -20,7 +20,7 @@ from nanofab_cli.agent import kinds
 from nanofab_cli.files import write_atomically
 
 if TYPE_CHECKING:  # the runner imports torch; reading a results file does not need it
-    from nanofab_cli.benchmark.runner import VariantResult
+    from nanofab_cli.benchmark.runner import RunRecord, VariantResult
 
 SCHEMA = "nanofab.simulate/1"
 
@@ -67,12 +67,20 @@ def results_document(results: list[VariantResult], settings: dict[str, Any]) -> 
                 "agent_kind": kinds.of_variant(r.variant).name,  # the report draws the showcase by it
                 "wall_time_s": round(r.wall_time_s, 3),
                 "statistics": episode_statistics([run.n for run in r.runs]),
-                "runs": [asdict(run) for run in r.runs],
+                "runs": [_run_document(run) for run in r.runs],
                 "showcase": asdict(r.showcase),
             }
             for r in results
         ],
     }
+
+
+def _run_document(run: RunRecord) -> dict[str, Any]:
+    """A run's record as data; its tip changes only where the tips could change (so that a stationary run's is as before)."""
+    document = asdict(run)
+    if document["tip_changes"] is None:
+        del document["tip_changes"]
+    return document
 
 
 def write_json_atomically(path: Path, document: dict[str, Any]) -> None:
@@ -346,6 +354,10 @@ def _check_run(run: Any, where: str) -> None:
         raise _Invalid(f"{where}.rupture_episodes", "an episode ruptured twice")
     if run.get("success_trajectory") is not None:
         _points(run["success_trajectory"], f"{where}.success_trajectory", at_least=1)
+    changes = run.get("tip_changes")
+    for i, change in enumerate([] if changes is None else _list(changes, f"{where}.tip_changes")):
+        _object(change, f"{where}.tip_changes[{i}]", ("episode",))
+        _integer(change["episode"], f"{where}.tip_changes[{i}].episode", 2, max(len(lengths), 2))
 
 
 def _check_showcase(showcase: Any, where: str) -> None:

@@ -33,6 +33,8 @@ class RunRecord:
     ruptures: list[list[float]] = field(default_factory=list)
     rupture_episodes: list[int] = field(default_factory=list)
     success_trajectory: list[list[float]] | None = None
+    tip_changes: list[dict] | None = None
+    """Each change of the run's apex (`nonstationary.RunHistory.changes`); None when the tips do not change."""
 
 
 @dataclass
@@ -136,6 +138,10 @@ def simulate_variant(
     records = [RunRecord(run=i) for i in range(runs)]
     showcase = ShowcaseRun(run=0)
     run_ids = torch.arange(runs)  # the run behind each row of the agent's batch and the environment's
+    histories = tips.histories  # each run's, in run order: shared with the environment's tips as runs leave
+    if histories is not None:
+        for record, history in zip(records, histories):
+            record.tip_changes = history.changes
     finished = 0
     for episode in range(1, max_episodes + 1):
         if len(run_ids) == 0:

@@ -2,7 +2,7 @@
 
 A `Shard` says which runs of a variant it covers and which random stream they draw from. A `ShardTask`
 is everything one shard needs, frozen and picklable: the variant, its runs, its seed, the settings that
-reach the agents and the tips' descriptions (one for every run, or one per run). `run_shard(task)` computes it, a pure function of the task
+reach the agents and the tips' descriptions (one for every run, or one per run, and how they change). `run_shard(task)` computes it, a pure function of the task
 (only the wall time it reports differs between two calls), so that any executor may run it anywhere:
 `InProcess` runs the tasks one after another in this process, `pool.LocalPool` on this machine's
 worker processes, and a sweep could hand the same tasks to another executor. `merge` puts the shards of
@@ -14,6 +14,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any, Callable, Protocol, Sequence
 
+from drivers.simulated.nonstationary import Nonstationarity
 from drivers.simulated.tip import SimulatedTip, TipBatch
 from nanofab_cli.agent.interface import LiftingAgent
 from nanofab_cli.benchmark.runner import Progress, VariantResult, simulate_variant
@@ -54,6 +55,8 @@ class ShardTask:
     """The agents' Expected-SARSA target clipped to the returns the task can give (`AgentConfig`)."""
     tip: SimulatedTip | tuple[SimulatedTip, ...]
     """The tip every run of the shard lifts with, or each run's own tip, in the order of `runs`."""
+    nonstationarity: Nonstationarity | None = None
+    """How the runs' tips change and drift (each run's stream of the campaign's seed and its number); None: never."""
 
     def agent_options(self) -> dict[str, Any]:
         """The settings of the agents' configuration the task sets (passed on to their kind, which knows them)."""
@@ -61,11 +64,12 @@ class ShardTask:
 
     def tips(self) -> TipBatch:
         """The tip of each of the shard's runs, in the order of `runs`."""
-        if isinstance(self.tip, SimulatedTip):
-            return TipBatch.of(self.tip, len(self.runs))
-        if len(self.tip) != len(self.runs):
-            raise ValueError(f"{len(self.tip)} tips for {len(self.runs)} runs")
-        return TipBatch(self.tip)
+        tips = (self.tip,) * len(self.runs) if isinstance(self.tip, SimulatedTip) else tuple(self.tip)
+        if len(tips) != len(self.runs):
+            raise ValueError(f"{len(tips)} tips for {len(self.runs)} runs")
+        if self.nonstationarity is not None:
+            return TipBatch.changing(tips, self.runs, self.nonstationarity)
+        return TipBatch(tips)
 
 
 def run_shard(task: ShardTask, on_progress: Callable[[Progress], None] | None = None,

@@ -56,6 +56,7 @@ class ScriptOperator:
 @click.option("--tip-strength", type=params.TIP_STRENGTH, default=1.0, show_default=True,
               help="Simulated microscope: multiplies both hose radii.")
 @params.tip_transform_options(prefix="Simulated microscope: ")
+@params.nonstationarity_options(prefix="Simulated microscope: ")
 @click.option("--seed", type=params.SEED, default=0, show_default=True, help="Makes a simulated lift repeatable.")
 @click.option("--max-episodes", type=params.EPISODES, default=150, show_default=True,
               help="Episodes before the experiment counts as an agent failure.")
@@ -65,7 +66,7 @@ class ScriptOperator:
 @click.option("--on-pause", type=click.Choice(["quit", "resume", "discard"]), default="quit", show_default=True,
               help="Without a terminal: what a pause does.")
 def lift(tip, agent, replace_memory, profiles_root, station, trajectory, tip_strength, turn_degrees, mirror,
-         bend_degrees, steepness, seed, max_episodes, log_path, dry_run, on_pause) -> None:
+         bend_degrees, steepness, tip_changes, drift, seed, max_episodes, log_path, dry_run, on_pause) -> None:
     """Lift one molecule out of the layer with the tip's agent (one experiment of several episodes)."""
     from drivers.errors import DriverError
     from drivers.signals import stop_signals
@@ -76,12 +77,15 @@ def lift(tip, agent, replace_memory, profiles_root, station, trajectory, tip_str
 
     interactive = sys.stdin.isatty() and sys.stdout.isatty()
     request = session.LiftRequest(tip, profiles_root, agent, replace_memory, station, trajectory, tip_strength,
-                                  turn_degrees, mirror, bend_degrees, steepness, seed, max_episodes, log_path, dry_run)
+                                  turn_degrees, mirror, bend_degrees, steepness, seed, max_episodes, log_path, dry_run,
+                                  tip_changes=tip_changes, drift=drift)
     try:
         target = session.station_for(request)
         if station is None:
-            console.print(f"lift: on the simulated microscope (no --station given; {target.tip.describe()}; seed {seed})",
-                          markup=False)
+            changing = "".join([f"; the apex changes before an episode with probability {tip_changes:g}" if tip_changes else "",
+                                f"; drift {drift:g} Å per step" if drift else ""])
+            console.print(f"lift: on the simulated microscope (no --station given; {target.tip.describe()}{changing}; "
+                          f"seed {seed})", markup=False)
         try:
             opened = session.open_tip(request)
         except session.MemoryExistsError as exc:

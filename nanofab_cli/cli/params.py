@@ -20,6 +20,7 @@ import click
 from nanofab_cli.files import nearest_existing, write_test_problem
 from drivers.simulated.corridor import MAX_TRAJECTORY_BYTES  # --trajectory: the loader's own bound
 from drivers.simulated.population import MAX_ANGLE_DEGREES, MAX_RANGES_BYTES, MAX_STEEPNESS  # the tips' own bounds
+from drivers.simulated.nonstationary import MAX_DRIFT_ANGSTROM_PER_STEP  # --drift: the model's own bound
 
 SEED_MAX = 2**63 - 1
 """Seeds go to torch's Generator.manual_seed and numpy's SeedSequence/default_rng, which take 0 to 2**63 - 1 alike."""
@@ -272,6 +273,33 @@ def tip_transform_options(prefix: str = ""):
     return decorate
 
 
+def nonstationarity_options(prefix: str = ""):
+    """--tip-changes and --drift: how a simulated tip changes and drifts (drivers/simulated/nonstationary.py).
+
+    For lift and simulate; `prefix` as in tip_transform_options. The values arrive as tip_changes, drift."""
+
+    def help_(text: str) -> str:
+        return prefix + text if prefix else text[0].upper() + text[1:]
+
+    options = [
+        click.option("--tip-changes", "tip_changes", type=PROBABILITY, default=0.0, show_default=True, metavar="P",
+                     help=help_("before each episode, with probability P, the apex changes: the tip becomes a "
+                                "neighbour of itself (turned by up to ±30°, strength times 0.85-1.15); the agent "
+                                "is not told.")),
+        click.option("--drift", "drift", type=DRIFT, default=0.0, show_default=True, metavar="V",
+                     help=help_("the true tip drifts from the commanded one by V Å per step, in the plane of the "
+                                "layer, along a heading that wanders between episodes; each episode starts at the "
+                                "bonding point again.")),
+    ]
+
+    def decorate(command):
+        for option in reversed(options):
+            command = option(command)
+        return command
+
+    return decorate
+
+
 SEED = Count(0, SEED_MAX, why=" (2**63 - 1)")
 """--seed of lift, calibrate and simulate."""
 EPISODES = Count(1, MAX_EPISODES)
@@ -284,6 +312,10 @@ ANGLE = FiniteNumber(-MAX_ANGLE_DEGREES, MAX_ANGLE_DEGREES)
 """--turn and --bend of simulate, in degrees."""
 STEEPNESS = FinitePositive(MAX_STEEPNESS)
 """--steepness of simulate."""
+PROBABILITY = FiniteNumber(0.0, 1.0)
+"""--tip-changes of lift and simulate."""
+DRIFT = FiniteNumber(0.0, MAX_DRIFT_ANGSTROM_PER_STEP)
+"""--drift of lift and simulate, Å per step."""
 TIPS = TipSource()
 """--tips of simulate."""
 STATION = InputFile("station file", MAX_STATION_BYTES)

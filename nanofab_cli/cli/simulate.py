@@ -28,6 +28,7 @@ AGENT_CHOICES = VARIANTS + ("all",)
                    "seed (any turn, mirrored half the time, bend within ±120°, steepness 0.7-1.3, strength 0.8-1.2; "
                    "unsolvable tips drawn again). FILE: a population from the ranges of that YAML file. The "
                    "transforms and --tip-strength describe the single tip and cannot be combined with a population.")
+@params.nonstationarity_options()
 @click.option("--max-episodes", type=params.EPISODES, default=150, show_default=True,
               help="A run that has not succeeded after this many episodes is an agent failure.")
 @click.option("--seed", type=params.SEED, default=0, show_default=True, help="The same seed gives the same results.")
@@ -40,7 +41,7 @@ AGENT_CHOICES = VARIANTS + ("all",)
 @click.option("--save-agent", type=click.Path(path_type=Path, file_okay=False),
               help="Save the first run to succeed as a pretrained agent (profile folder), e.g. profiles/pretrained.")
 def simulate(runs, agent, trajectory, tip_strength, turn_degrees, mirror, bend_degrees, steepness, tips,
-             max_episodes, seed, shards, paper_target, out, save_agent) -> None:
+             tip_changes, drift, max_episodes, seed, shards, paper_target, out, save_agent) -> None:
     """Run many independent agents at once against the synthetic corridor task."""
     from drivers.signals import Stopped, stop_signals
     from drivers.simulated.corridor import TrajectoryError
@@ -51,7 +52,8 @@ def simulate(runs, agent, trajectory, tip_strength, turn_degrees, mirror, bend_d
                                              bounded_target=not paper_target, turn_degrees=turn_degrees,
                                              mirror=mirror, bend_degrees=bend_degrees, steepness=steepness,
                                              tips="single" if tips == "single" else "population",
-                                             tip_ranges=tips if isinstance(tips, Path) else None)
+                                             tip_ranges=tips if isinstance(tips, Path) else None,
+                                             tip_changes=tip_changes, drift=drift)
         if out is not None:
             campaign.check_writable(out)
         if save_agent is not None and len(settings.variants) != 1:
@@ -75,6 +77,9 @@ def simulate(runs, agent, trajectory, tip_strength, turn_degrees, mirror, bend_d
         say(f"simulate: {runs} run(s) of {agent}, {tip.describe()} (around the {source}), seed {seed}")
     else:
         say(f"simulate: {runs} run(s) of {agent}, corridor around the {source}, tip strength {tip_strength:g}, seed {seed}")
+    model = settings.nonstationarity()
+    if model is not None:
+        say(f"simulate: the tips change and drift: {_nonstationarity_words(settings)}")
     try:
         with SimulationProgress(settings.variants, runs) as on_progress:
             outcome = campaign.run(settings, tip, on_progress, save_agent_to=save_agent)
@@ -88,6 +93,16 @@ def simulate(runs, agent, trajectory, tip_strength, turn_degrees, mirror, bend_d
         fail(not_written)
     if save_agent is not None and not outcome.saved_agent:
         fail(f"no run succeeded, so no agent was written to {save_agent}", code=1)
+
+
+def _nonstationarity_words(settings) -> str:
+    """E.g. 'the apex changes before an episode with probability 0.02; drift 0.002 Å per step'."""
+    words = []
+    if settings.tip_changes:
+        words.append(f"the apex changes before an episode with probability {settings.tip_changes:g}")
+    if settings.drift:
+        words.append(f"drift {settings.drift:g} Å per step")
+    return "; ".join(words)
 
 
 def _stop(signum: int) -> None:

@@ -313,6 +313,14 @@ class LiftEngine:
             "duration_s": round(time.monotonic() - episode["t0"], 3),
             "trajectory": episode["trajectory"],
         }
+        # A simulated microscope's truth, for the rehearsal's record, numbered by this experiment's episodes.
+        changes = [{**change, "episode": episode["episode"]} for change in self.microscope.tip_changes()]
+        if changes:
+            episode["record"]["simulated_tip_changes"] = changes
+            for change in changes:
+                self._emit("message", text=f"simulated microscope: the apex changed before this episode (now turned "
+                                           f"{change['turn_degrees']:g}°, strength {change['strength']:.3g}); the agent "
+                                           f"was not told; discard the episode at a pause if you would at the microscope")
 
     def _abandon_episode(self) -> None:
         """Forget an episode that is not saved: the agent returns to its last saved state."""

@@ -12,6 +12,7 @@ from pathlib import Path
 from typing import Any, Callable
 
 from drivers.factory import SimulatedStation, open_microscope
+from drivers.simulated.nonstationary import Drift, Nonstationarity, TipChanges
 from drivers.simulated.tip import SimulatedTip
 from nanofab_cli.agent import kinds
 from nanofab_cli.episode.detection import Calibration
@@ -54,6 +55,29 @@ class LiftRequest:
     max_episodes: int = DEFAULT_MAX_EPISODES
     log_path: Path | None = None
     dry_run: bool = False
+    tip_changes: float = 0.0
+    """The simulated microscope's tip: the probability that its apex changes before an episode (nonstationary.py)."""
+    drift: float = 0.0
+    """The simulated microscope's tip: how fast the true tip drifts from the commanded one, Å per step."""
+
+    def simulated_microscope_options(self) -> list[str]:
+        """The options of the simulated microscope set to other than their defaults, as the user wrote them."""
+        defaults = LiftRequest.__dataclass_fields__
+        return [option for option, name in SIMULATED_MICROSCOPE_OPTIONS.items()
+                if getattr(self, name) != defaults[name].default]
+
+    def nonstationarity(self) -> Nonstationarity | None:
+        """How the simulated microscope's tip changes and drifts (run 0 of the seed's streams); None if not at all."""
+        changes = TipChanges(self.tip_changes) if self.tip_changes else None
+        drift = Drift(self.drift) if self.drift else None
+        return None if changes is None and drift is None else Nonstationarity(changes, drift, seed=self.seed)
+
+
+SIMULATED_MICROSCOPE_OPTIONS = {
+    "--trajectory": "trajectory", "--tip-strength": "tip_strength", "--turn": "turn_degrees", "--mirror": "mirror",
+    "--bend": "bend_degrees", "--steepness": "steepness", "--tip-changes": "tip_changes", "--drift": "drift",
+}
+"""The options that describe the simulated microscope's tip, and their fields."""
 
 
 def starting_memory(tip: str, origin: str, seed: int, kind: str = kinds.DEFAULT_KIND) -> TipMemory:
@@ -154,8 +178,13 @@ def station_for(request: LiftRequest):
     if request.station is not None:
         from drivers.station import load_station  # real instruments: see drivers/station.py
 
+        simulated_only = request.simulated_microscope_options()
+        if simulated_only:
+            raise ValueError(f"{', '.join(simulated_only)} describe{'s' if len(simulated_only) == 1 else ''} the "
+                             f"simulated microscope's tip and cannot be combined with --station; leave "
+                             f"{'it' if len(simulated_only) == 1 else 'them'} out at the instruments")
         return load_station(request.station)
-    return SimulatedStation(tip=simulated_tip(request), seed=request.seed)
+    return SimulatedStation(tip=simulated_tip(request), seed=request.seed, nonstationarity=request.nonstationarity())
 
 
 def simulated_tip(request: LiftRequest) -> SimulatedTip:
@@ -168,7 +197,8 @@ def simulated_tip_record(request: LiftRequest) -> dict[str, Any]:
     """What an experiment on the simulated microscope records of its tip (the experiment's settings)."""
     return {"trajectory": None if request.trajectory is None else str(request.trajectory),
             "tip_strength": request.tip_strength, "turn_degrees": request.turn_degrees, "mirror": request.mirror,
-            "bend_degrees": request.bend_degrees, "steepness": request.steepness, "seed": request.seed}
+            "bend_degrees": request.bend_degrees, "steepness": request.steepness, "seed": request.seed,
+            "tip_changes": request.tip_changes, "drift": request.drift}
 
 
 class StepLog:
