@@ -35,11 +35,46 @@ def _start_worker(updates, parent_pid: int) -> None:
     import signal
 
     global _UPDATES
-    for name in ("SIGINT", "SIGHUP", "SIGQUIT"):
-        if hasattr(signal, name):
-            signal.signal(getattr(signal, name), signal.SIG_IGN)
+    ignored = _terminal_stop_signals()
+    for signum in ignored:
+        signal.signal(signum, signal.SIG_IGN)
+    if ignored and hasattr(signal, "pthread_sigmask"):
+        # The worker was started with them blocked (`_terminal_signals_blocked`): one that came while it was
+        # importing its modules is pending, and is discarded now that it is ignored.
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, ignored)
     _die_with_parent(parent_pid)
     _UPDATES = updates
+
+
+def _terminal_stop_signals() -> set[int]:
+    """The stop signals a terminal sends to the whole process group: Ctrl-C, a closed terminal, Ctrl-\\."""
+    import signal
+
+    return {getattr(signal, name) for name in ("SIGINT", "SIGHUP", "SIGQUIT") if hasattr(signal, name)}
+
+
+@contextlib.contextmanager
+def _terminal_signals_blocked() -> Iterator[None]:
+    """Start workers with the terminal's stop signals blocked: a blocked mask is inherited by a spawned process.
+
+    A worker imports torch before its initializer can ignore them, which takes seconds on a busy machine;
+    a Ctrl-C then would end it with a traceback on the terminal. Blocked, the signal waits in the worker
+    until the initializer discards it, and in this process until the block ends, when its handler runs.
+    """
+    import signal
+    from multiprocessing import resource_tracker
+
+    if not hasattr(signal, "pthread_sigmask"):
+        yield
+        return
+    # Starting multiprocessing's resource tracker unblocks SIGINT in this thread when it is done: started
+    # inside the block (by the pool's first lock), it would undo it before the workers are spawned.
+    resource_tracker.ensure_running()
+    previous = signal.pthread_sigmask(signal.SIG_BLOCK, _terminal_stop_signals())
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, previous)
 
 
 def _die_with_parent(parent_pid: int) -> None:
@@ -133,7 +168,8 @@ class LocalPool:
                     return
 
         with self.stop.held():  # a stop signal waits until the pool exists, so that the pool is stopped with it
-            pool = context.Pool(self.workers, initializer=_start_worker, initargs=(updates, os.getpid()))
+            with _terminal_signals_blocked():
+                pool = context.Pool(self.workers, initializer=_start_worker, initargs=(updates, os.getpid()))
         try:
             self.stop.raise_held()
             pending = [pool.apply_async(_task_in_worker, (number, task)) for number, task in enumerate(tasks)]

@@ -84,3 +84,31 @@ def test_a_worker_whose_parent_is_already_gone_exits_at_once():
     code = subprocess.run([sys.executable, "-c", "from nanofab_cli.benchmark import pool; pool._die_with_parent(-1); "
                            "print('still here')"], capture_output=True, text=True, timeout=60)
     assert code.returncode == 1 and code.stdout == ""
+
+
+def test_a_worker_starts_with_the_terminals_stop_signals_blocked_and_then_ignores_them():
+    """A Ctrl-C while a worker still imports torch waits in it, and is discarded once it ignores them (no traceback)."""
+    import multiprocessing
+
+    from nanofab_cli.benchmark import pool as pool_module
+
+    context = multiprocessing.get_context("spawn")
+    with pool_module._terminal_signals_blocked():
+        bare = context.Pool(1)
+    assert signal.pthread_sigmask(signal.SIG_BLOCK, []).isdisjoint({signal.SIGINT, signal.SIGHUP})  # here: restored
+    try:
+        blocked = bare.apply(signal.pthread_sigmask, (signal.SIG_BLOCK, []))
+    finally:
+        bare.terminate()
+        bare.join()
+    assert {signal.SIGINT, signal.SIGHUP, signal.SIGQUIT} <= set(blocked)
+    with pool_module._terminal_signals_blocked():
+        workers = context.Pool(1, initializer=pool_module._start_worker, initargs=(context.Queue(), os.getpid()))
+    try:
+        disposition = workers.apply(signal.getsignal, (signal.SIGINT,))
+        blocked = workers.apply(signal.pthread_sigmask, (signal.SIG_BLOCK, []))
+    finally:
+        workers.terminate()
+        workers.join()
+    assert disposition == signal.SIG_IGN
+    assert signal.SIGINT not in blocked
