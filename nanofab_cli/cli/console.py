@@ -199,6 +199,26 @@ def report_table(rows: Sequence[tuple[str, dict[str, Any]]], title: str, group_l
     return table
 
 
+def tip_class_table(table: dict[str, Any], title: str) -> Table:
+    """Per tip class and agent variant (report/classes.py): runs, successes, P(agent failure), median n [Q1-Q3]."""
+    single = table.get("tip")  # a single tip: every run's, named in the title
+    out = Table(title=cell(f"{title}: {single}" if single else title), caption=cell(table.get("overlap") or ""))
+    out.add_column("tip class")
+    out.add_column("agent variant", no_wrap=True)
+    for column in ("runs", "successes", "P(agent failure)"):
+        out.add_column(column, justify="right")
+    out.add_column("median n [Q1-Q3]", justify="right", no_wrap=True)
+    shown = None
+    for row in table["rows"]:
+        median = "-" if row["median"] is None else f"{row['median']:.1f} [{row['q1']:.1f}-{row['q3']:.1f}]"
+        probability = row["agent_failure_probability"]
+        name = "" if row["tip_class"] == shown else row["tip_class"]  # a class's name on its first row only
+        shown = row["tip_class"]
+        out.add_row(cell(name), cell(row["variant"]), str(row["experiments"]), str(row["successes"]),
+                    "-" if probability is None else f"{probability:.3f}", median)
+    return out
+
+
 def calibration_table(tip: str, report) -> Table:
     c = report.calibration
     table = Table(title=cell(f"calibration of tip {tip}"))

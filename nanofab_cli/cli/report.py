@@ -6,7 +6,7 @@ from pathlib import Path
 
 import click
 
-from nanofab_cli.cli.console import confirmation_table, console, fail, report_table, say
+from nanofab_cli.cli.console import confirmation_table, console, fail, report_table, say, tip_class_table
 
 
 @click.command()
@@ -32,6 +32,8 @@ def report(arguments, tip, tips, out, profiles_root, output_format) -> None:
         return
     console.print(report_table(build.table_rows(stats), title=f"Episodes to success, {stats.source}",
                                group_label=stats.group_label))
+    if stats.tip_classes is not None:
+        console.print(tip_class_table(stats.tip_classes, title=f"By tip class, {stats.source}"))
     states = stats.settings.get("confirmation_states") if stats.group_label == "tip" else None  # tips only
     if states:
         console.print(confirmation_table(states))

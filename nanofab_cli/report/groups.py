@@ -135,6 +135,8 @@ class ReportStatistics:
     """What the reader should know about what was not drawn (a kind of agent without a figure)."""
     population: dict[str, Any] | None = None
     """A simulate file's population (each run's own tip), for the corridor figure; None for a single tip."""
+    tip_classes: dict[str, Any] | None = None
+    """A simulate file's results by tip class (`classes.tip_class_table`); None for real tips."""
 
     def as_dict(self) -> dict[str, Any]:
         """Plain JSON data; the showcase only by name and episodes (its weights stay in the source)."""
@@ -152,6 +154,7 @@ class ReportStatistics:
             "crossing_height_angstrom": st.CROSSING_HEIGHT_ANGSTROM,
             "groups": [g.as_dict() for g in self.groups],
             "value_function_showcase": showcase,
+            **({"tip_classes": self.tip_classes} if self.tip_classes is not None else {}),
             **({"notes": list(self.notes)} if self.notes else {}),
         }
 

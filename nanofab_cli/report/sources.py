@@ -18,6 +18,7 @@ from nanofab_cli.report.groups import (
     Episode, Experiment, Group, ReportError, ReportStatistics, ShowcaseSnapshots, ValueSnapshot, report_statistics,
 )
 from nanofab_cli.benchmark.results import ResultsError, read_results
+from nanofab_cli.report.classes import tip_class_table
 
 # The agent's lattice step in z (nanofab_cli.agent.lattice.Z_STEP_ANGSTROM); not imported from there
 # because lattice.py loads torch, which a table or JSON report does not need.
@@ -68,9 +69,19 @@ def from_results_file(path: Path) -> ReportStatistics:
         groups, showcase = simulate_groups(document)
         stats = report_statistics(groups, str(path), showcase, document.get("settings") or {})
         stats.population = document.get("population")
+        stats.tip_classes, notes = tip_class_table(document, None if stats.population else _single_tip_words(stats.settings))
+        stats.notes.extend(notes)
         return stats
     except ReportError as exc:
         raise ReportError(f"{path}: {exc}") from None
+
+
+def _single_tip_words(settings: dict[str, Any]) -> str | None:
+    """The single tip of a results file's settings in words (`SimulatedTip.describe`), None if it cannot be made."""
+    from nanofab_cli.report.corridor import tip_of_results
+
+    tip, _, _ = tip_of_results(settings)
+    return None if tip is None else tip.describe()
 
 
 def simulate_groups(document: dict[str, Any]) -> tuple[list[Group], ShowcaseSnapshots | None]:
