@@ -1,81 +1,132 @@
-"""P-agents against R-agents on the simulated microscope (paper Fig. 3A), through the lift engine.
+"""P-agents against R-agents on the simulated microscope by tip class (paper Fig. 3A), through the lift engine.
 
-    .venv/bin/python bench/lift_pretrained_vs_fresh.py [--experiments 20] [--workers 2]
+    .venv/bin/python bench/lift_pretrained_vs_fresh.py [--per-class 20] [--workers 2] [--classes turned,bent]
+                                                       [--out results.json]
 
-For each tip (the pretrained agent's own corridor, tip strengths 0.8 and 1.2, and the trajectory
-turned by 20 degrees) it runs seeded experiments (one molecule each, up to 150 episodes) from the
-shipped pretrained agent (P) and from random weights (R), and prints episodes to success per group.
+For each tip class (`drivers/simulated/tip_classes.py`: turned, mirrored, bent, steep, shallow, weak,
+strong, and plain, the built-in tip itself) it draws `--per-class` tips from the class's family, tip i with
+the population's stream of seed TIP_SEED and run i (so solvability and redraws are the population's), and
+lifts with each tip twice: from the shipped pretrained agent (P, `lift --agent pretrained`) and from random
+weights (R, `--agent fresh`), with the same agent seed (i) and microscope seed (1000 + i) for both. Each
+experiment lifts one molecule, up to 150 episodes. Two experiments run at a time (`--workers`, one process
+and one torch thread each). It prints a line per experiment, then per class and agent: successes, mean n
+(a failure counts as 150) and median n [Q1-Q3] of the successes; `--out` also writes every experiment
+(its class, agent, tip and n) as JSON. `--per-class 3` is a smoke test of a few minutes.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import statistics
 import tempfile
 import time
 from multiprocessing import Pool
 from pathlib import Path
 
-TIPS = {
-    "own corridor": (0.0, 1.0),
-    "tip strength 0.8": (0.0, 0.8),
-    "tip strength 1.2": (0.0, 1.2),
-    "turned 20 deg": (20.0, 1.0),
-}
+from drivers.simulated import tip_classes  # numpy only: torch is imported in the workers
+
+TIP_SEED = 2027
+"""The seed of the benchmark's tips: one the pretraining never used (it draws its population tips with small
+seeds, 0-20), so that the P-agent meets tips it has not lifted with."""
+
+AGENTS = ("pretrained", "fresh")
+FAILURE_N = 150
+"""A failure counts as the episode limit (the lift engine's DEFAULT_MAX_EPISODES) in the mean, so that giving up
+never looks better than succeeding late."""
 
 
-def one_experiment(job: tuple[str, str, int]) -> tuple[str, str, int, int | None, float]:
-    tip_name, origin, seed = job
+def draw(job: tuple[str, int]) -> tuple[str, int, object, dict]:
+    """Tip i of a class's family, and its record (factors and redraws)."""
+    name, i = job
+    drawn = tip_classes.draw_family(name, TIP_SEED, i)
+    return name, i, drawn.tip, drawn.record()
+
+
+def one_experiment(job: tuple[str, int, object, str]) -> tuple[str, int, str, int | None, float]:
+    """One experiment with one tip and one agent: (class, i, agent, n or None, seconds)."""
+    name, i, tip, origin = job
     import torch
 
     from drivers.factory import SimulatedStation, open_microscope
-    from drivers.simulated.corridor import builtin_trajectory, rotate_about_z
-    from drivers.simulated.tip import SimulatedTip
     from nanofab_cli.episode.detection import Calibration
     from nanofab_cli.episode.engine import Interrupts, LiftEngine, new_experiment
     from nanofab_cli.episode.session import starting_memory
     from nanofab_cli.store import TipStore
 
     torch.set_num_threads(1)
-    degrees, strength = TIPS[tip_name]
-    trajectory = rotate_about_z(builtin_trajectory(), degrees) if degrees else None
     started = time.perf_counter()
     with tempfile.TemporaryDirectory() as root:
         store = TipStore.for_tip(Path(root), "bench")
-        memory = starting_memory("bench", origin, seed)
+        memory = starting_memory("bench", origin, i)
         new_experiment(memory)
-        station = SimulatedStation(tip=SimulatedTip(trajectory, strength), seed=1000 + seed)
-        with open_microscope(station) as microscope:
+        with open_microscope(SimulatedStation(tip=tip, seed=1000 + i)) as microscope:
             engine = LiftEngine(microscope, store, memory, Calibration(), operator=None, interrupts=Interrupts())
             summary = engine.run()
     n = summary.episodes if summary.outcome == "success" else None
-    return tip_name, origin, seed, n, time.perf_counter() - started
+    return name, i, origin, n, time.perf_counter() - started
+
+
+def group_figures(ns: list[int | None]) -> dict[str, object]:
+    """Experiments, successes, mean n (failures as FAILURE_N), median n and its quartiles over the successes."""
+    solved = sorted(n for n in ns if n is not None)
+    quartiles = statistics.quantiles(solved, n=4) if len(solved) > 1 else [solved[0]] * 3 if solved else [None] * 3
+    return {"experiments": len(ns), "successes": len(solved),
+            "mean_n": statistics.mean([FAILURE_N if n is None else n for n in ns]) if ns else None,
+            "median_n": statistics.median(solved) if solved else None, "q1": quartiles[0], "q3": quartiles[2]}
+
+
+def _classes(text: str) -> list[str]:
+    names = [name.strip() for name in text.split(",") if name.strip()]
+    unknown = [name for name in names if name not in tip_classes.CLASS_NAMES]
+    if unknown or not names:
+        raise argparse.ArgumentTypeError(f"unknown tip class {unknown[0] if unknown else text!r}; "
+                                         f"the classes are {','.join(tip_classes.CLASS_NAMES)}")
+    return names
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--experiments", type=int, default=20)
-    parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--per-class", type=int, default=20, help="experiments per class and agent (default 20)")
+    parser.add_argument("--workers", type=int, default=2, help="experiments at a time, one process each (default 2)")
+    parser.add_argument("--classes", type=_classes, default=list(tip_classes.CLASS_NAMES),
+                        help=f"comma-separated tip classes (default all: {','.join(tip_classes.CLASS_NAMES)})")
+    parser.add_argument("--out", type=Path, help="also write every experiment as JSON to this file")
     args = parser.parse_args()
-    jobs = [(tip, origin, seed) for tip in TIPS for origin in ("pretrained", "fresh") for seed in range(args.experiments)]
+    if args.per_class < 1 or args.workers < 1:
+        parser.error("--per-class and --workers must be at least 1")
+
     started = time.perf_counter()
-    results: dict[tuple[str, str], list[int | None]] = {}
     with Pool(args.workers) as pool:
-        for tip, origin, seed, n, seconds in pool.imap_unordered(one_experiment, jobs):
-            results.setdefault((tip, origin), []).append(n)
-            print(f"  {tip:<18} {origin:<11} seed {seed:>3}: n = {n} ({seconds:.0f} s)", flush=True)
-    print(f"{len(jobs)} experiments in {time.perf_counter() - started:.0f} s")
-    print(f"{'tip':<18} {'agent':<11} {'experiments':>11} {'failures':>8} {'mean n':>7} {'median n':>8} {'Q1-Q3':>9}")
-    for tip in TIPS:
-        for origin in ("pretrained", "fresh"):
-            ns = results[(tip, origin)]
-            solved = sorted(n for n in ns if n is not None)
-            failures = len(ns) - len(solved)
-            # Failures count as 150 in the mean, so that giving up never looks better than succeeding late.
-            mean = statistics.mean([n if n is not None else 150 for n in ns])
-            q = statistics.quantiles(solved, n=4) if len(solved) > 1 else [float("nan")] * 3
-            print(f"{tip:<18} {origin:<11} {len(ns):>11} {failures:>8} {mean:>7.1f} "
-                  f"{statistics.median(solved) if solved else float('nan'):>8.1f} {q[0]:>4.0f}-{q[2]:<4.0f}")
+        tips = {(name, i): (tip, record) for name, i, tip, record in
+                pool.imap(draw, [(name, i) for name in args.classes for i in range(args.per_class)])}
+        print(f"{len(tips)} tips drawn (seed {TIP_SEED}) in {time.perf_counter() - started:.0f} s", flush=True)
+        jobs = [(name, i, tips[(name, i)][0], origin) for name, i in tips for origin in AGENTS]
+        ns: dict[tuple[str, int, str], int | None] = {}
+        for name, i, origin, n, seconds in pool.imap_unordered(one_experiment, jobs):
+            ns[(name, i, origin)] = n
+            print(f"  {name:<9} tip {i:>2} ({tips[(name, i)][0].describe()}) {origin:<10}: n = {n} ({seconds:.0f} s)",
+                  flush=True)
+    wall = time.perf_counter() - started
+    print(f"{len(jobs)} experiments in {wall:.0f} s on {args.workers} workers")
+
+    rows = []
+    print(f"{'tip class':<10} {'agent':<11} {'successes':>9} {'mean n':>7} {'median n [Q1-Q3]':>18}")
+    for name in args.classes:
+        for origin in AGENTS:
+            figures = group_figures([ns[(name, i, origin)] for i in range(args.per_class)])
+            rows.append({"tip_class": name, "agent": origin, **figures})
+            median = ("-" if figures["median_n"] is None
+                      else f"{figures['median_n']:g} [{figures['q1']:g}-{figures['q3']:g}]")
+            print(f"{name:<10} {origin:<11} {figures['successes']:>4}/{figures['experiments']:<4} "
+                  f"{figures['mean_n']:>7.1f} {median:>18}")
+    if args.out:
+        experiments = [{"tip_class": name, "tip": i, "agent": origin, "n": ns[(name, i, origin)],
+                        "factors": tips[(name, i)][1]} for name, i in tips for origin in AGENTS]
+        args.out.write_text(json.dumps({"tip_seed": TIP_SEED, "per_class": args.per_class, "wall_time_s": wall,
+                                        "thresholds": tip_classes.describe_thresholds(), "rows": rows,
+                                        "experiments": experiments}, indent=1))
+        print(f"written to {args.out}")
 
 
 if __name__ == "__main__":
