@@ -2,7 +2,13 @@
 
 
 class DriverError(RuntimeError):
-    """An instrument problem that ends the run in the safe state."""
+    """An instrument problem that ends the run in the safe state.
+
+    `where_left` is where the tip was left once its microscope was closed, in words, where the station says more
+    than its message does (a Nanonis controller: the origin, the Z controller's state); None otherwise.
+    """
+
+    where_left: str | None = None
 
 
 class LimitError(DriverError):

@@ -2,6 +2,8 @@
 
 Real instruments are opened by the drivers registered in drivers/registry.py; what is simulated, what
 is a dry run, what is a VISA connection and what is a serial link (an amplifier's) is known here alone.
+A station that is one SPM controller (a ControllerStation, e.g. a Nanonis) is opened by its controller
+driver: the controller is the envelope's source and gives the readout.
 """
 
 from __future__ import annotations
@@ -15,12 +17,13 @@ from typing import Any, Callable
 from drivers import registry
 from drivers.audit import AuditLog
 from drivers.composite_source import CompositeSource
+from drivers.errors import DriverError
 from drivers.current_readout import CurrentReadout
 from drivers.protocols import JunctionReadout, Positioner, SetpointSource
 from drivers.safety import Axis, ChannelLimits, OffsetEnvelope, PiezoPositioner
 from drivers.simulated.junction import SimulatedJunction, SimulatedReadout, SimulatedSource
 from drivers.simulated.tip import SimulatedTip
-from drivers.station import FixedGain, InstrumentConfig, StationConfig
+from drivers.station import ControllerStation, FixedGain, InstrumentConfig, StationConfig
 from drivers.transport import DryRunTransport, SerialTransport, VisaTransport, check_identity, resource_manager
 
 log = logging.getLogger(__name__)
@@ -58,12 +61,22 @@ class ConnectedMicroscope:
     """Released after the sources: the readout's instruments, the audit log."""
     settings: dict[str, Any] = field(default_factory=dict)
     """What was found and set at connect (identities, amplifier gain, audit log), for the run's record."""
+    ask_where_left: Callable[[], str] | None = None
+    """Asked once the offsets are back at zero, before anything is released: where the tip is left, in words,
+    where the station has more to say than "at the origin" (a Nanonis controller: the origin and the Z controller)."""
+    where_left: str | None = None
+    """`ask_where_left`'s answer, once closed (None without it)."""
 
     def close(self) -> None:
         """Return the offsets to the origin, then release the instruments (each, even if one fails)."""
         try:
             self.positioner.return_to_origin()
         finally:
+            if self.ask_where_left is not None:
+                try:
+                    self.where_left = self.ask_where_left()
+                except Exception as exc:
+                    log.warning("where the tip is left could not be told: %s", exc)
             for release in [source.close for source in self.sources] + list(self.closers):
                 try:
                     release()
@@ -73,8 +86,15 @@ class ConnectedMicroscope:
     def __enter__(self) -> "ConnectedMicroscope":
         return self
 
-    def __exit__(self, *exc_info) -> None:
-        self.close()
+    def __exit__(self, exc_type, exc, traceback) -> None:
+        try:
+            self.close()
+        except DriverError as error:
+            if error.where_left is None:
+                error.where_left = self.where_left
+            raise
+        if isinstance(exc, DriverError) and exc.where_left is None:
+            exc.where_left = self.where_left  # the error that ended the run says where it left the tip
 
 
 def open_simulated(station: SimulatedStation) -> ConnectedMicroscope:
@@ -108,6 +128,8 @@ def open_microscope(
         return open_simulated(station)
     if isinstance(station, StationConfig):
         return open_instruments(station, audit_path=audit_path, dry_run=dry_run, sleep=sleep)
+    if isinstance(station, ControllerStation):
+        return open_controller(station, audit_path=audit_path, dry_run=dry_run, sleep=sleep)
     raise TypeError(f"unsupported station {type(station).__name__}")
 
 
@@ -211,4 +233,44 @@ def open_instruments(
         sources=[composite],
         closers=opened + released_last,  # closing a transport twice is harmless
         settings=settings,
+    )
+
+
+def open_controller(
+    station: ControllerStation,
+    audit_path: str | Path | None = None,
+    dry_run: bool = False,
+    sleep: Callable[[float], None] = time.sleep,
+) -> ConnectedMicroscope:
+    """Connect the station's SPM controller: controller -> OffsetEnvelope -> PiezoPositioner, and its readout.
+
+    The controller driver checks the controller and reads the origin before anything moves (a dry run's link
+    connects to nothing); the envelope's channels are the controller's own.
+    """
+    if audit_path is None and not dry_run:
+        log.warning("no audit log: the commands sent to %s are not recorded", station.path)
+    audit = AuditLog(audit_path)
+    driver = registry.controller(station.controller.driver)
+    limits = {a.channel: a.limits for a in station.axes.values()}
+    controller = None
+    try:
+        controller = driver.open(station.controller.config, audit, dry_run, limits)
+        envelope = OffsetEnvelope(controller, limits, sleep=sleep)
+        positioner = PiezoPositioner(envelope, {a.axis: Axis(a.channel, a.angstrom_per_unit) for a in station.axes.values()})
+    except BaseException:
+        if controller is not None:
+            controller.close()
+        audit.close()
+        raise
+    settings = {"station": station.path, "dry_run": dry_run, "audit_log": None if audit_path is None else str(audit_path),
+                "controller": dict(controller.record())}
+    return ConnectedMicroscope(
+        positioner=positioner,
+        readout=controller.readout,
+        description=f"{'dry run of ' if dry_run else ''}station {station.path}: {controller.describe()}",
+        simulated=False,
+        sources=[controller],
+        closers=[audit.close],
+        settings=settings,
+        ask_where_left=controller.where_left,
     )

@@ -9,6 +9,9 @@ how to open it on a transport. `drivers/station.py` reads a station file by thes
 Sources and DMMs are VISA instruments, named under the station's `instruments`; an amplifier driver
 is named by `current_readout.amplifier.driver`, takes its own fields beside it (`ConfigField`s) and is
 set over a serial link (the factory decides which: a port, a dry run's). A fixed gain is no driver.
+A controller (an SPM controller that positions the tip and reads the current itself, such as a Nanonis) is
+the whole station: it is named by the station's `controller.driver`, takes its own fields beside it, and
+opens as one SetpointSource that also carries the current readout.
 
 The checks are data where they can be (a B2900's channel numbers and largest range, a DMM's offered
 NPLCs and ranges, an amplifier's fields and their kinds), so that the station reader words every refusal
@@ -27,13 +30,15 @@ from typing import TYPE_CHECKING, Any, Callable, Mapping, Protocol, Sequence, Un
 from drivers.units import Unit
 
 if TYPE_CHECKING:
+    from drivers.audit import AuditLog
     from drivers.current_readout import Voltmeter
-    from drivers.protocols import SetpointSource
+    from drivers.protocols import JunctionReadout, SetpointSource
     from drivers.safety import ChannelLimits
     from drivers.station import AxisConfig, InstrumentConfig, ReadoutConfig
     from drivers.transport import Transport
 
-DRIVER_MODULES = ("drivers.keysight_b2900", "drivers.keysight_dmm", "drivers.scpi_generic", "drivers.sr570")
+DRIVER_MODULES = ("drivers.keysight_b2900", "drivers.keysight_dmm", "drivers.scpi_generic", "drivers.sr570",
+                  "drivers.nanonis")
 """The modules whose `DRIVERS` are registered, in the order the station file's errors list them
 (presets before generic drivers; sources before DMMs whatever the order here; amplifiers apart)."""
 
@@ -47,6 +52,8 @@ class Role(Enum):
     """Reads the current amplifier's output voltage for the current readout."""
     AMPLIFIER = "current amplifier"
     """Converts the tunnelling current to the voltage the DMM reads, at a gain the tool sets and records."""
+    CONTROLLER = "SPM controller"
+    """Positions the tip and reads the current itself: the whole station, in place of instruments."""
 
 
 INSTRUMENT_ROLES = (Role.SOURCE, Role.DMM)
@@ -167,7 +174,53 @@ class AmplifierDriver:
         return [key for key, spec in self.fields.items() if spec.required]
 
 
-Driver = Union[SourceDriver, DmmDriver, AmplifierDriver]
+class Controller(Protocol):
+    """What a controller driver opens: a SetpointSource of the tip's offsets (its `channels`) with the readout."""
+
+    channels: tuple[str, ...]
+    unit: str
+    readout: "JunctionReadout"
+
+    def write_setpoint(self, channel: str, level: float, confirm: bool = True) -> None: ...
+
+    def read_setpoint(self, channel: str) -> float: ...
+
+    def describe(self) -> str:
+        """One line for the microscope's description: where it is and what it found at connect."""
+
+    def record(self) -> Mapping[str, Any]:
+        """What the run's settings record of it."""
+
+    def where_left(self) -> str:
+        """Once the offsets are back at zero: where the tip is left, and anything else the operator must know."""
+
+    def close(self) -> None: ...
+
+
+@dataclass(frozen=True)
+class ControllerDriver:
+    """A driver of an SPM controller that is the whole station: positioner and current readout in one."""
+
+    name: str
+    unit: Unit
+    channels: tuple[str, ...]
+    """Its channels for the axes x, y and z, in that order (the envelope's channel names)."""
+    config: type
+    """Its config's class, built from the fields read (a keyword per field)."""
+    fields: Mapping[str, ConfigField]
+    """The fields it takes beside `driver:` under the station's `controller`, in the order they are read."""
+    open: Callable[[Any, "AuditLog", bool, Mapping[str, "ChannelLimits"]], Controller]
+    """(its config, the audit log, dry run?, the envelope's limits by channel) -> the controller, checked and set."""
+    label: str = ""
+    """How messages name it: "Nanonis controller"."""
+    role: Role = field(default=Role.CONTROLLER, init=False)
+
+    def required(self) -> list[str]:
+        """The fields a station file must give it."""
+        return [key for key, spec in self.fields.items() if spec.required]
+
+
+Driver = Union[SourceDriver, DmmDriver, AmplifierDriver, ControllerDriver]
 
 _registered: dict[str, Driver] = {}
 _loaded = False
@@ -234,6 +287,11 @@ def instrument(name: Any) -> SourceDriver | DmmDriver | None:
 def amplifier(name: Any) -> AmplifierDriver | None:
     """The amplifier driver called `name`, or None."""
     return find(name, Role.AMPLIFIER)
+
+
+def controller(name: Any) -> ControllerDriver | None:
+    """The controller driver called `name`, or None."""
+    return find(name, Role.CONTROLLER)
 
 
 def amplifier_of(config: Any) -> AmplifierDriver | None:

@@ -24,6 +24,11 @@ bounded so that every move, and above all a return to zero, ends in bounded time
   pacing and RAMP_WRITES_MAX writes;
 - a generic source's `set_volts` template must send text that reads back as the level checked, within
   the channel's resolution (1/1000 of its max step), over the channel's whole range.
+
+A station may instead be one SPM controller that positions the tip and reads the current itself (a
+Nanonis): a `controller` section names its driver (drivers/registry.py, role CONTROLLER) and that driver's
+fields, the axes give only their limits (in the controller's unit, metres for a Nanonis), and there are no
+`instruments`, `current_readout` or `visa_backend`. It is read into a ControllerStation.
 """
 
 from __future__ import annotations
@@ -42,11 +47,20 @@ import yaml
 from drivers import registry, yamlfile
 from drivers.errors import StationError
 from drivers.files import FileTooLargeError, NotRegularFileError, read_regular_file
-from drivers.registry import AmplifierConfig, AmplifierDriver, ConfigField, DmmDriver, Role, SourceDriver, Templates
+from drivers.registry import (
+    AmplifierConfig,
+    AmplifierDriver,
+    ConfigField,
+    ControllerDriver,
+    DmmDriver,
+    Role,
+    SourceDriver,
+    Templates,
+)
 from drivers.safety import ChannelLimits
 from drivers.units import Unit
 
-__all__ = ["StationError", "StationConfig", "load_station", "parse_station"]
+__all__ = ["StationError", "StationConfig", "ControllerStation", "load_station", "parse_station"]
 
 DEFAULT_VISA_BACKEND = "@py"
 DEFAULT_TIMEOUT_MS = 2000
@@ -156,7 +170,33 @@ class StationConfig:
         return dataclasses.replace(self, instruments=MappingProxyType(instruments), readout=readout)
 
 
-def load_station(path: str | Path) -> StationConfig:
+@dataclass(frozen=True)
+class ControllerConfig:
+    """The station's SPM controller: its driver's name and that driver's config (e.g. drivers.nanonis.NanonisConfig)."""
+
+    driver: str
+    config: Any
+
+
+@dataclass(frozen=True)
+class ControllerStation:
+    """A station that is one SPM controller, which positions the tip and reads the current itself.
+
+    Each axis's `instrument` is the controller's driver name and its `channel` the controller's own channel
+    for it (X, Y, Z on a Nanonis), which is also the envelope's name for the channel.
+    """
+
+    path: str
+    controller: ControllerConfig
+    axes: Mapping[str, AxisConfig]
+
+    def with_controller(self, **fields: Any) -> "ControllerStation":
+        """The same station with some of the controller's fields changed (e.g. a virtual controller's port)."""
+        config = dataclasses.replace(self.controller.config, **fields)
+        return dataclasses.replace(self, controller=dataclasses.replace(self.controller, config=config))
+
+
+def load_station(path: str | Path) -> StationConfig | ControllerStation:
     """Read and check a station file; StationError lists every problem as `FILE: FIELD: reason`."""
     path = Path(path)
     try:
@@ -184,7 +224,7 @@ def load_station(path: str | Path) -> StationConfig:
     return parse_station(data, str(path))
 
 
-def parse_station(data: Any, source: str = "<station>") -> StationConfig:
+def parse_station(data: Any, source: str = "<station>") -> StationConfig | ControllerStation:
     """A station from already-parsed YAML; `source` names it in the errors."""
     return _Reader(source).station(data)
 
@@ -247,11 +287,13 @@ class _Reader:
 
     # --- the sections
 
-    def station(self, data: Any) -> StationConfig:
-        top = self.mapping(data, "", ("visa_backend", "instruments", "axes", "current_readout"))
+    def station(self, data: Any) -> StationConfig | ControllerStation:
+        top = self.mapping(data, "", ("visa_backend", "instruments", "axes", "current_readout", "controller"))
         if top is None:
             self.problems = [f"{self.source}: the station file must be a mapping, found {_kind(data)}"]
             raise StationError(self.problems)
+        if "controller" in top:
+            return self.controller_station(top)
         backend = self.text(top, "visa_backend", "", required=False, default=DEFAULT_VISA_BACKEND)
         instruments = self.instruments(top.get("instruments"))
         axes = self.axes(top.get("axes"), instruments)
@@ -281,7 +323,12 @@ class _Reader:
             if entry is None:
                 continue
             driver = self.text(entry, "driver", field)
-            if driver is not None and registry.instrument(driver) is None:
+            if driver is not None and registry.controller(driver) is not None:
+                self.problem(f"{field}.driver", f"{driver} is an SPM controller, which is the whole station: name it "
+                                                f"under controller (driver: {driver}), in place of instruments and "
+                                                "current_readout")
+                driver = None
+            elif driver is not None and registry.instrument(driver) is None:
                 self.problem(f"{field}.driver", f"unknown driver {driver!r} (expected one of {', '.join(registry.names())})")
                 driver = None
             address = self.text(entry, "address", field)
@@ -313,6 +360,79 @@ class _Reader:
                 )
             else:
                 result[name] = None  # known, but unusable: references to it are not reported again
+        return result
+
+    def controller_station(self, top: dict) -> ControllerStation:
+        for key in ("visa_backend", "instruments", "current_readout"):
+            if key in top:
+                self.problem(key, "a station with a controller has none: the controller positions the tip and "
+                                  "reads the current; remove it")
+        driver, config = self.controller(top["controller"])
+        axes = self.controller_axes(top.get("axes"), driver, config)
+        if self.problems:
+            raise StationError(self.problems)
+        return ControllerStation(path=self.source, controller=ControllerConfig(driver.name, config),
+                                 axes=MappingProxyType(axes))
+
+    def controller(self, data: Any) -> tuple[ControllerDriver | None, Any]:
+        field = "controller"
+        choices = _one_of([d.name for d in registry.drivers(Role.CONTROLLER)])
+        entry = self.mapping(data, field)
+        if entry is None:
+            return None, None
+        name = self.text(entry, "driver", field)
+        named = registry.controller(name)
+        if named is None:
+            if name is not None:
+                self.problem(f"{field}.driver", f"unknown controller driver {name!r} (expected {choices})")
+            return None, None
+        self.known(entry, field, ("driver",) + tuple(named.fields))
+        values = {}
+        usable = True
+        for key, spec in named.fields.items():
+            found = self.setting(entry, key, field, spec)
+            if found is _REFUSED:
+                usable = False
+            else:
+                values[key] = found
+        return named, (named.config(**values) if usable else None)
+
+    def controller_axes(self, data: Any, driver: ControllerDriver | None, config: Any) -> dict[str, AxisConfig]:
+        if data is None:
+            self.problem("axes", "missing")
+            return {}
+        section = self.mapping(data, "axes", AXES)
+        if section is None:
+            return {}
+        # Without a usable driver the fields are read in the first controller's unit, so that each is still judged.
+        unit = driver.unit if driver is not None else registry.drivers(Role.CONTROLLER)[0].unit
+        timeout_s = getattr(config, "timeout_ms", None)
+        timeout_s = None if timeout_s is None else timeout_s / 1000.0
+        result = {}
+        for index, axis in enumerate(AXES):
+            field = f"axes.{axis}"
+            if axis not in section:
+                self.problem(field, "missing (every axis x, y, z needs its limits)")
+                continue
+            entry = self.mapping(section[axis], field)
+            if entry is None:
+                continue
+            names = unit.limit_fields()
+            for key in entry:
+                if key in ("instrument", "channel"):
+                    self.problem(f"{field}.{key}", "a controller's axis is its own (no instrument or channel); remove it")
+            self.known(entry, field, ("instrument", "channel") + tuple(names.values()))
+            limits = self.limits(entry, field, unit, None)
+            # A move of one step is answered once made (at the slew limit, the speed set on the controller):
+            # it must come within the reply timeout.
+            if limits is not None and timeout_s is not None and limits.max_step / limits.max_slew_per_s > timeout_s / 2:
+                self.problem(f"{field}.{names['max_slew_per_s']}",
+                             f"too slow for the controller's timeout: one step ({limits.max_step:g} {unit.symbol}) takes "
+                             f"{limits.max_step / limits.max_slew_per_s:.3g} s at it, more than half of timeout_ms "
+                             f"({timeout_s * 1000:g} ms); give a faster slew, a smaller step or a longer timeout")
+                limits = None
+            if limits is not None and driver is not None:
+                result[axis] = AxisConfig(axis, driver.name, driver.channels[index], unit.angstrom_per_unit, limits)
         return result
 
     def commands(self, data: Any, field: str, driver: str, spec: Templates) -> Any:
