@@ -128,8 +128,9 @@ def _f32(value: float) -> float:
 class VirtualNanonis:
     """The controller's state, its commands, its faults and its TCP server.
 
-    `received` holds every request decoded, as (name, arguments); a junction given replaces the
-    controller's own (tip and seed then unused).
+    `received` holds every request decoded, as (name, arguments), and `refused` every one answered with a
+    non-zero error status, as (name, error text); a junction given replaces the controller's own (tip and seed
+    then unused).
     """
 
     def __init__(self, origin_m: tuple[float, float, float] = DEFAULT_ORIGIN_M, tip: SimulatedTip = SimulatedTip(),
@@ -143,6 +144,7 @@ class VirtualNanonis:
         self.bias_volts = self.junction.model.bias_volts
         self.faults: list[Fault] = []
         self.received: list[tuple[str, tuple]] = []
+        self.refused: list[tuple[str, str]] = []
         self._sleep = sleep
         self._lock = threading.RLock()
         self._server: _Server | None = None
@@ -281,6 +283,7 @@ class VirtualNanonis:
             except _Refused as refusal:
                 # The document's return values come first whatever the status; zeros stand in for them.
                 status, text = 1, str(refusal)
+                self.refused.append((name, text))
                 returns = self._return_format(name)
                 values = tuple(0 for _ in returns.lstrip(">"))
             if (fault is not None and fault.kind == "timeout") or not respond:

@@ -8,7 +8,7 @@ import click
 
 from nanofab_cli.cli import params
 from nanofab_cli.cli.console import calibration_table, console, fail, say
-from nanofab_cli.cli.stopping import end, quietly, stopped_line
+from nanofab_cli.cli.stopping import end, quietly, stopped_line, with_where_left
 
 
 @click.command()
@@ -39,6 +39,7 @@ def calibrate(tip, station, profiles_root, readings, seed, dry_run) -> None:
             raise Stopped(received[0])
 
     with stop_signals(received.append):  # until the exit: a signal after the calibration is stored changes nothing
+        m = None
         try:
             store = TipStore.for_tip(profiles_root, tip)
             target = SimulatedStation(seed=seed) if station is None else _load_station(station)
@@ -57,12 +58,15 @@ def calibrate(tip, station, profiles_root, readings, seed, dry_run) -> None:
                     checkpoint()
                     path = store.save_calibration(report.calibration.as_dict())
         except Stopped as stop:
-            end(stopped_line(stop.signum, "the offsets are at zero and no calibration is stored; "
-                                          "run the same command to calibrate"), code=3)
+            where = getattr(m, "where_left", None) or "the offsets are at zero"
+            end(stopped_line(stop.signum, f"{where} and no calibration is stored; run the same command to calibrate"),
+                code=3)
         except (ValueError, ProfileError, DriverError, CalibrationError) as exc:
-            fail(str(exc))
+            fail(with_where_left(exc))
         quietly(lambda: console.print(calibration_table(tip, report)))
         quietly(lambda: say(f"stored in {path}"))  # one line, as text: a path broken over lines cannot be copied
+        if m.where_left:
+            quietly(lambda: console.print(f"calibrate: {m.where_left}", markup=False, soft_wrap=True))
 
 
 def _load_station(path):

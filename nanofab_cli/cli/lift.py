@@ -9,7 +9,7 @@ import click
 
 from nanofab_cli.cli import params
 from nanofab_cli.cli.console import LiftDisplay, console, fail, lift_summary_table, say
-from nanofab_cli.cli.stopping import end, quiet_observer, quietly, silence_terminal, stopped_line
+from nanofab_cli.cli.stopping import end, quiet_observer, quietly, silence_terminal, stopped_line, with_where_left
 
 
 class TerminalOperator:
@@ -104,7 +104,7 @@ def lift(tip, agent, replace_memory, profiles_root, station, trajectory, tip_str
         try:
             summary = session.run_lift(request, opened, target, operator, interrupts, [quiet_observer(display.update)])
         except DriverError as exc:
-            summary, problem, code = None, f"nanofab: error: {exc} (the profile of tip {tip} is intact)", 3
+            summary, problem, code = None, f"nanofab: error: {with_where_left(exc)} (the profile of tip {tip} is intact)", 3
         except ProfileError as exc:  # a save that failed (a full disk): the generation before it is current
             summary, problem, code = None, f"nanofab: error: {exc}", 2
         finally:
@@ -116,5 +116,7 @@ def lift(tip, agent, replace_memory, profiles_root, station, trajectory, tip_str
         if summary.stop_signal is not None:
             kept = (f"the memory of tip {tip} is left as it was (a dry run)" if dry_run
                     else f"tip {tip}'s profile is saved; run the same command to resume")
-            line = stopped_line(summary.stop_signal, f"the tip is at the origin and {kept}")
+            line = stopped_line(summary.stop_signal, f"{summary.where_left or 'the tip is at the origin'} and {kept}")
+        elif summary.where_left:
+            quietly(lambda: console.print(f"lift: {summary.where_left}", markup=False, soft_wrap=True))
         end(line, {"success": 0, "limit": 1}.get(summary.outcome, 3))

@@ -53,6 +53,12 @@ def quiet_observer(observer: Callable[[Any], None]) -> Callable[[Any], None]:
     return observe
 
 
+def with_where_left(error: BaseException) -> str:
+    """An error's message, and where its microscope left the tip where the station says (drivers' `where_left`)."""
+    where_left = getattr(error, "where_left", None)
+    return f"{error}; {where_left}" if where_left else str(error)
+
+
 def stopped_line(signum: int, kept: str) -> str:
     """The one line of a run a stop signal ended, e.g. 'nanofab: stopped: terminated (SIGTERM); ...'."""
     return f"nanofab: stopped: {describe(signum)}; {kept}"

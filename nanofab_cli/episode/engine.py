@@ -126,6 +126,9 @@ class LiftSummary:
     episode_records: list[dict[str, Any]] = field(default_factory=list)
     stop_signal: int | None = None
     """The signal that stopped the run, if one did."""
+    where_left: str | None = None
+    """Where the microscope left the tip once closed, where its station says more than "at the origin" (a Nanonis
+    controller: the origin and the Z controller); set by the lift job, not by the engine."""
 
 
 class LiftEngine:

@@ -236,7 +236,9 @@ def run_lift(
                 microscope, opened.store, opened.memory, opened.calibration, operator, interrupts,
                 max_episodes=request.max_episodes, observers=observers + ([step_log] if step_log else []),
             )
-            return engine.run()
+            summary = engine.run()
+        summary.where_left = getattr(microscope, "where_left", None)  # known once it is closed
+        return summary
     finally:
         if step_log:
             step_log.close()
