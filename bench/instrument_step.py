@@ -1,6 +1,7 @@
 """Time one episode step through the virtual lab: one action through PiezoPositioner, then one current reading.
 
     python bench/instrument_step.py [--steps 500] [--station profiles/station.virtual-lab.yaml] [--in-process]
+    python bench/instrument_step.py --nanonis [--steps 500] [--station profiles/station.virtual-nanonis.yaml]
 
 The lab runs in its own process (`python -m drivers.virtual_lab --port 0`), as an instrument would:
 in this process its threads would contend for the GIL with the client and add milliseconds of jitter.
@@ -9,6 +10,10 @@ B2900 writes each confirmed through its error queue, DMM READ?, the audit log wr
 folder. Reported: the step time, the part of it that is the envelope's mandated waits (slew pacing
 and settle, set by the station's limits), and the rest, which is what the instrument path adds; the
 simulated microscope's step as a reference.
+
+With --nanonis the step goes through the virtual Nanonis controller instead (`python -m drivers.virtual_nanonis
+--port 0`, its own process): over one TCP socket, ZCtrl.OnOffGet before the Z move, ZCtrl.ZPosSet, then
+Current.Get, each answered with its error status; the envelope's waits are those of the station's slew in m/s.
 """
 
 from __future__ import annotations
@@ -30,6 +35,7 @@ sys.path.insert(0, str(ROOT))
 from drivers.factory import SimulatedStation, open_microscope  # noqa: E402
 from drivers.station import load_station  # noqa: E402
 from drivers.virtual_lab import AMPLIFIER, VirtualLab  # noqa: E402
+from drivers.virtual_nanonis import VirtualNanonis  # noqa: E402
 
 ACTION_ANGSTROM = 0.1  # one agent action: a 0.1 Å move along one axis
 
@@ -42,15 +48,8 @@ def lab_in_a_process(station_path: Path):
         cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, env={**os.environ, "PYTHONUNBUFFERED": "1"},
     )
     try:
-        output, selector = b"", selectors.DefaultSelector()
-        selector.register(process.stdout, selectors.EVENT_READ)
-        deadline = time.monotonic() + 20.0
-        while b"Ctrl-C to stop" not in output:
-            if time.monotonic() > deadline or process.poll() is not None:
-                raise SystemExit(f"the virtual lab did not start: {output.decode()!r}")
-            if selector.select(timeout=0.5):
-                output += os.read(process.stdout.fileno(), 4096)
-        addresses = dict(line.split(": ", 1) for line in output.decode().splitlines() if ": " in line)
+        output = _started(process, b"Ctrl-C to stop")
+        addresses = dict(line.split(": ", 1) for line in output.splitlines() if ": " in line)
         amplifier = addresses.pop(AMPLIFIER, None)
         station = load_station(station_path)
         yield station.with_addresses({n: a for n, a in addresses.items() if n in station.instruments}, amplifier)
@@ -64,6 +63,42 @@ def lab_in_a_process(station_path: Path):
 def lab_in_this_process(station_path: Path):
     with VirtualLab(load_station(station_path)).start() as lab:
         yield lab.station
+
+
+def _started(process: subprocess.Popen, until: bytes) -> str:
+    """What a child server printed until it said `until` (it is then serving)."""
+    output, selector = b"", selectors.DefaultSelector()
+    selector.register(process.stdout, selectors.EVENT_READ)
+    deadline = time.monotonic() + 20.0
+    while until not in output:
+        if time.monotonic() > deadline or process.poll() is not None:
+            raise SystemExit(f"the virtual server did not start: {output.decode()!r}")
+        if selector.select(timeout=0.5):
+            output += os.read(process.stdout.fileno(), 4096)
+    return output.decode()
+
+
+@contextlib.contextmanager
+def controller_in_a_process(station_path: Path):
+    """The Nanonis station at the port of a virtual controller started in a child process (stopped afterwards)."""
+    process = subprocess.Popen(
+        [sys.executable, "-m", "drivers.virtual_nanonis", "--port", "0"],
+        cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, env={**os.environ, "PYTHONUNBUFFERED": "1"},
+    )
+    try:
+        output = _started(process, b"Ctrl-C to stop")
+        port = int(next(line for line in output.splitlines() if line.startswith("nanonis: ")).rsplit(":", 1)[1])
+        yield load_station(station_path).with_controller(port=port)
+    finally:
+        process.terminate()
+        process.wait(timeout=10)
+        process.stdout.close()
+
+
+@contextlib.contextmanager
+def controller_in_this_process(station_path: Path):
+    with VirtualNanonis().start() as controller:
+        yield load_station(station_path).with_controller(port=controller.port)
 
 
 def percentile(values: list[float], q: float) -> float:
@@ -97,9 +132,13 @@ def report(label: str, values_s: list[float]) -> str:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--steps", type=int, default=500)
-    parser.add_argument("--station", type=Path, default=ROOT / "profiles" / "station.virtual-lab.yaml")
+    parser.add_argument("--station", type=Path, help="default: profiles/station.virtual-lab.yaml, or with --nanonis "
+                                                     "profiles/station.virtual-nanonis.yaml")
     parser.add_argument("--in-process", action="store_true", help="run the lab in this process (GIL jitter included)")
+    parser.add_argument("--nanonis", action="store_true", help="through the virtual Nanonis controller, not the VISA lab")
     args = parser.parse_args()
+    if args.station is None:
+        args.station = ROOT / "profiles" / ("station.virtual-nanonis.yaml" if args.nanonis else "station.virtual-lab.yaml")
 
     slept: list[float] = []
 
@@ -109,7 +148,10 @@ def main() -> None:
         slept.append(time.perf_counter() - start)
 
     station = load_station(args.station)
-    lab = lab_in_this_process if args.in_process else lab_in_a_process
+    if args.nanonis:
+        lab = controller_in_this_process if args.in_process else controller_in_a_process
+    else:
+        lab = lab_in_this_process if args.in_process else lab_in_a_process
     with lab(args.station) as lab_station, tempfile.TemporaryDirectory() as folder:
         with open_microscope(lab_station, audit_path=Path(folder) / "audit.log", sleep=sleep) as microscope:
             run_steps(microscope, 20, slept)  # warm-up
@@ -121,9 +163,10 @@ def main() -> None:
 
     z = station.axes["z"].limits
     where = "in this process" if args.in_process else "in its own process"
-    print(f"virtual lab {where}; one episode step ({ACTION_ANGSTROM} Å in z + one current reading), {args.steps} steps, "
-          f"z: {z.max_step:g} V/write at {z.max_slew_per_s:g} V/s, settle {z.settle_s:g} s")
-    print(report("virtual lab, whole step", totals))
+    name = "virtual Nanonis controller" if args.nanonis else "virtual lab"
+    print(f"{name} {where}; one episode step ({ACTION_ANGSTROM} Å in z + one current reading), {args.steps} steps, "
+          f"z: {z.max_step:g} {z.unit}/write at {z.max_slew_per_s:g} {z.unit}/s, settle {z.settle_s:g} s")
+    print(report(f"{name}, whole step", totals))
     print(report("  of which envelope waits (slew, settle)", waits))
     print(report("  of which instrument I/O", io))
     print(report("simulated microscope, whole step", sim_totals))
