@@ -120,7 +120,8 @@ class TcpLink:
                                       f"{self.config.address} is the controller's TCP Programming Interface") from None
             if isinstance(exc, OSError):
                 raise InstrumentError(f"{self.name}: lost the connection at {command.name} ({exc.strerror or exc}); "
-                                      "check the network and the controller software") from None
+                                      "check the network and the controller software (each of its ports takes one "
+                                      "client at a time)") from None
             raise
         if response.failed:
             raise ControllerError(f"{self.name}: the controller refused {command.describe(values)}: error "
@@ -138,6 +139,7 @@ class TcpLink:
         return b"".join(chunks)
 
     def close(self) -> None:
+        """Close the connection (idempotent)."""
         sock, self._socket = self._socket, None
         if sock is not None:
             try:
@@ -160,6 +162,7 @@ class DryRunLink:
         }
 
     def call(self, command: Command, values: tuple = (), respond: bool = True) -> tuple:
+        """Audit the request, send nothing; the return values from what was last sent (or a plausible start)."""
         text = command.describe(values)
         self.audit.record(self.name, text)
         self.sent.append(text)
@@ -174,6 +177,7 @@ class DryRunLink:
         return self._state.get(command.name, ()) if respond else ()
 
     def close(self) -> None:
+        """Nothing to release."""
         pass
 
 
@@ -192,6 +196,7 @@ class NanonisReadout:
         return float(current)
 
     def read_frequency_shift(self) -> float | None:
+        """None: the frequency shift is not read."""
         return None
 
 
@@ -310,6 +315,8 @@ class NanonisController:
 
     def where_left(self) -> str:
         """Where the tip is left and the Z controller's state, as the controller reads them now."""
+        if self.config is None:
+            return "a dry run: nothing was sent to the controller, and the tip was not moved"
         x0, y0, z0 = self.origin
         origin = f"X {x0:+.6g} m, Y {y0:+.6g} m, Z {z0:+.6g} m"
         try:

@@ -43,6 +43,7 @@ class Type:
     """The struct format of a fixed-size type; None for a string (int32 length, then bytes)."""
 
     def pack(self, value: Any) -> bytes:
+        """The value's bytes in a body."""
         if self.format is None:
             data = str(value).encode("utf-8")
             return struct.pack(">i", len(data)) + data

@@ -187,6 +187,7 @@ def test_a_dry_run_sends_nothing_to_the_controller(tmp_path, capsys):
         assert result.returncode in (0, 1), (result.stdout, result.stderr)
         assert controller.received == [] and controller.open_connections() == 0
     assert "dry run: nothing is sent" in result.stdout
+    assert "lift: a dry run: nothing was sent to the controller, and the tip was not moved" in result.stdout
     audited = [line.split("\t") for line in audit_log(profiles).read_text().splitlines()]
     assert audited and all(instrument == "nanonis (dry run)" for _, instrument, _ in audited)
     assert any(command.startswith("ZCtrl.ZPosSet ") for _, _, command in audited)
