@@ -260,9 +260,14 @@ def test_a_pretrained_agent_of_the_wrong_shapes_is_refused_naming_the_file(tmp_p
 # -- schema 1 as it was written: still read exactly ----------------------------------------------------
 
 
-def test_the_shipped_pretrained_agent_loads_as_it_did(monkeypatch):
-    monkeypatch.delenv("NANOFAB_PRETRAINED", raising=False)
+SCHEMA_1_PRETRAINED = Path(__file__).parent / "fixtures" / "pretrained-schema-1"
+"""The P-agent shipped until issue 12, written in schema 1 by an older nanofab (commit c53df63), kept as it was."""
+
+
+def test_the_pretrained_agent_once_shipped_in_schema_1_loads_as_it_did(monkeypatch):
+    monkeypatch.setenv("NANOFAB_PRETRAINED", str(SCHEMA_1_PRETRAINED))
     memory = load_pretrained()
+    assert yaml.safe_load((SCHEMA_1_PRETRAINED / GENERATION / "meta.yaml").read_text())["schema_version"] == 1
     assert "bounded_target" not in memory.agent_state["config"]  # older than the field: takes the default
     assert memory.experiments[0]["source"].startswith("nanofab simulate")
     assert_usable(memory)

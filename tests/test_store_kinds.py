@@ -4,6 +4,7 @@ profile, schema 1 is read as the Q-agent's, and a profile of a kind this nanofab
 from __future__ import annotations
 
 import io
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -74,8 +75,10 @@ def test_every_profile_is_written_in_schema_2_and_names_its_kind_the_q_agents_in
     assert meta["schema_version"] == 2 and meta["agent_kind"] == "q-network"
 
 
-def test_a_schema_1_profile_which_names_no_kind_is_read_as_the_q_agents(tmp_path):
-    shipped = load_pretrained()  # profiles/pretrained/ was written in schema 1
+def test_a_schema_1_profile_which_names_no_kind_is_read_as_the_q_agents(tmp_path, monkeypatch):
+    # The P-agent shipped until issue 12, written in schema 1 (tests/fixtures/pretrained-schema-1/).
+    monkeypatch.setenv("NANOFAB_PRETRAINED", str(Path(__file__).parent / "fixtures" / "pretrained-schema-1"))
+    shipped = load_pretrained()
     assert shipped.agent_kind == "q-network"
     store = TipStore.for_tip(tmp_path, "D")
     state = trained(kinds.Q_NETWORK).state_dict()

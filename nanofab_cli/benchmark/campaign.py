@@ -70,6 +70,8 @@ class SimulateSettings:
     """"single": every run lifts with the tip the fields above describe; "population": each run its own, drawn."""
     tip_ranges: Path | None = None
     """The YAML file of the population's ranges; None: the documented defaults (`population.TipRanges`)."""
+    pretrain_tips: int | None = None
+    """K: ONE agent lifts the population's tips of runs 0..K-1 in turn (`pretrained.pretrain`); runs is then K."""
 
     def __post_init__(self) -> None:
         if self.runs < 1:
@@ -96,6 +98,22 @@ class SimulateSettings:
                              f"with --tips population; give their ranges in a --tips FILE")
         if self.agent != "all" and self.agent not in VARIANTS:
             raise ValueError(f"unknown agent {self.agent!r}; choose one of {', '.join(VARIANTS)} or all")
+        if self.pretrain_tips is not None:
+            self._check_pretraining()
+
+    def _check_pretraining(self) -> None:
+        """--pretrain-tips K: one variant's one agent over K tips of a population, which are the tips of runs 0..K-1."""
+        if self.pretrain_tips < 1:
+            raise ValueError(f"--pretrain-tips must be at least 1, got {self.pretrain_tips}")
+        if self.tips != "population":
+            raise ValueError("--pretrain-tips lifts the tips of a population: give --tips population or a ranges FILE")
+        if self.agent == "all":
+            raise ValueError("--pretrain-tips trains one agent: give a single --agent variant, not all")
+        if self.runs != self.pretrain_tips:
+            raise ValueError(f"--pretrain-tips {self.pretrain_tips} lifts the tips of runs 0..{self.pretrain_tips - 1} "
+                             f"with one agent, so it cannot be combined with --runs {self.runs}")
+        if self.shards != 1:
+            raise ValueError("--pretrain-tips trains one agent in one batch, so it cannot be combined with --shards")
 
     def check_capacity(self) -> None:
         """Refuse more runs than the machine's available memory can hold, or than one shard can tag.
@@ -266,13 +284,16 @@ def run(
     `tip` is the campaign's tips (`campaign_tips`): one for every run, or each run's own.
 
     With `save_agent_to`, the first run to succeed is written there as a pretrained agent (P-agent);
-    the shards then run one after another in this process, with the same results.
+    the shards then run one after another in this process, with the same results. With
+    `settings.pretrain_tips`, one agent lifts the population's tips in turn instead (`pretrained.run_pretraining`).
 
     Any stop signal (Ctrl-C, SIGTERM, SIGHUP, SIGQUIT) while the runs are computed stops them, the
     worker processes with them, and raises drivers.signals.Stopped: nothing is written.
     """
-    from nanofab_cli.benchmark.pretrained import FirstSuccess, save_agent
+    from nanofab_cli.benchmark.pretrained import FirstSuccess, run_pretraining, save_agent
 
+    if settings.pretrain_tips is not None:
+        return run_pretraining(settings, tip, on_progress, save_agent_to)
     started = time.perf_counter()
     outcome = SimulationOutcome(settings, population=tip if isinstance(tip, PopulationTips) else None)
     keeper = FirstSuccess() if save_agent_to is not None else None

@@ -39,19 +39,26 @@ AGENT_CHOICES = VARIANTS + ("all",)
 @click.option("--out", type=click.Path(path_type=Path, dir_okay=False), help="Write the results file (JSON) here.")
 @click.option("--save-agent", type=click.Path(path_type=Path, file_okay=False),
               help="Save the first run to succeed as a pretrained agent (profile folder), e.g. profiles/pretrained.")
+@click.option("--pretrain-tips", type=params.Count(1), metavar="K",
+              help="With --save-agent and a population: ONE agent lifts the tips of runs 0..K-1 in turn, each until "
+                   "it succeeds or reaches --max-episodes, its memory carried from tip to tip; the agent after the "
+                   "last tip is saved. Takes the place of --runs and --shards.")
 def simulate(runs, agent, trajectory, tip_strength, turn_degrees, mirror, bend_degrees, steepness, tips,
-             max_episodes, seed, shards, paper_target, out, save_agent) -> None:
+             max_episodes, seed, shards, paper_target, out, save_agent, pretrain_tips) -> None:
     """Run many independent agents at once against the synthetic corridor task."""
     from drivers.signals import Stopped, stop_signals
     from drivers.simulated.corridor import TrajectoryError
     from nanofab_cli.benchmark import campaign
 
+    if pretrain_tips is not None:
+        runs, shards = _pretraining_counts(pretrain_tips, save_agent)
     try:
         settings = campaign.SimulateSettings(runs, agent, trajectory, tip_strength, max_episodes, seed, shards,
                                              bounded_target=not paper_target, turn_degrees=turn_degrees,
                                              mirror=mirror, bend_degrees=bend_degrees, steepness=steepness,
                                              tips="single" if tips == "single" else "population",
-                                             tip_ranges=tips if isinstance(tips, Path) else None)
+                                             tip_ranges=tips if isinstance(tips, Path) else None,
+                                             pretrain_tips=pretrain_tips)
         if out is not None:
             campaign.check_writable(out)
         if save_agent is not None and len(settings.variants) != 1:
@@ -68,7 +75,10 @@ def simulate(runs, agent, trajectory, tip_strength, turn_degrees, mirror, bend_d
     except Stopped as stop:
         fail(f"aborted: {stop}; nothing was written", code=130)
     source = "built-in trajectory" if trajectory is None else str(trajectory)
-    if isinstance(tip, campaign.PopulationTips):
+    if pretrain_tips is not None:
+        say(f"simulate: one {agent} agent pretrained on the population's tips of runs 0..{runs - 1} in turn, "
+            f"around the {source} ({tip.redraws} unsolvable tip(s) drawn again), seed {seed}")
+    elif isinstance(tip, campaign.PopulationTips):
         say(f"simulate: {runs} run(s) of {agent}, each with its own tip of the population around the {source} "
             f"({tip.redraws} unsolvable tip(s) drawn again), seed {seed}")
     elif tip.transformed:
@@ -88,6 +98,19 @@ def simulate(runs, agent, trajectory, tip_strength, turn_degrees, mirror, bend_d
         fail(not_written)
     if save_agent is not None and not outcome.saved_agent:
         fail(f"no run succeeded, so no agent was written to {save_agent}", code=1)
+
+
+def _pretraining_counts(pretrain_tips: int, save_agent: Path | None) -> tuple[int, int]:
+    """--pretrain-tips K: the runs (K, whose tips are lifted) and shards (1) of the pretraining, or one line and exit 2."""
+    context = click.get_current_context()
+    given = [f"--{name}" for name in ("runs", "shards")
+             if context.get_parameter_source(name) is not click.core.ParameterSource.DEFAULT]
+    if given:
+        fail(f"--pretrain-tips K trains one agent on the tips of runs 0..K-1, so it cannot be combined with "
+             f"{' or '.join(given)}")
+    if save_agent is None:
+        fail("--pretrain-tips makes a pretrained agent: give the folder to write it to with --save-agent DIR")
+    return pretrain_tips, 1
 
 
 def _stop(signum: int) -> None:
