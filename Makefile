@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: simulate test bench clean
+.PHONY: simulate test bench pretrained clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -22,6 +22,10 @@ test: $(STAMP)
 
 bench: $(STAMP)
 	$(BIN)/python bench/simulate_80.py
+
+# The shipped P-agent, profiles/pretrained/, made again (bench/pretrained_regenerates.py checks it is the same).
+pretrained: $(STAMP)
+	$(BIN)/nanofab simulate --tips population --pretrain-tips 5 --seed 2607 --max-episodes 40 --save-agent profiles/pretrained
 
 clean:
 	rm -rf $(VENV)
