@@ -25,7 +25,7 @@ bench: $(STAMP)
 
 # The shipped P-agent, profiles/pretrained/, made again (bench/pretrained_regenerates.py checks it is the same).
 pretrained: $(STAMP)
-	$(BIN)/nanofab simulate --tips population --pretrain-tips 5 --seed 2607 --max-episodes 40 --save-agent profiles/pretrained
+	$(BIN)/nanofab simulate --runs 4 --seed 0 --save-agent profiles/pretrained
 
 clean:
 	rm -rf $(VENV)

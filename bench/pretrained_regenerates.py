@@ -4,9 +4,9 @@
 
 Runs `nanofab simulate` with PRETRAINING_COMMAND (the command the README documents, `make pretrained`) into
 a temporary folder (or DIR), prints its wall and CPU time and whether each file equals profiles/pretrained/'s;
-exits 1 if any differs. It also checks that the shipped profile records those settings. A fast test
-(tests/benchmark/test_pretrain_tips.py) checks the same on a small K against a second run. Timings are
-printed, never asserted.
+exits 1 if any differs. It also checks that the shipped profile records those settings. The same command
+made twice gives the same bytes (tests/benchmark/test_pretrained.py); a pretraining on several tips
+(`--pretrain-tips`) likewise (tests/benchmark/test_pretrain_tips.py). Timings are printed, never asserted.
 """
 
 from __future__ import annotations
@@ -23,10 +23,9 @@ import yaml
 
 ROOT = Path(__file__).resolve().parent.parent
 SHIPPED = ROOT / "profiles" / "pretrained"
-PRETRAINING_COMMAND = ["simulate", "--tips", "population", "--pretrain-tips", "5", "--seed", "2607",
-                       "--max-episodes", "40"]
+PRETRAINING_COMMAND = ["simulate", "--runs", "4", "--seed", "0"]
 """`nanofab simulate ... --save-agent profiles/pretrained` makes the shipped P-agent (README, Makefile)."""
-RECORDED = {"tips": "population", "pretrain_tips": 5, "seed": 2607, "max_episodes": 40}
+RECORDED = {"tips": "single", "runs": 4, "seed": 0, "agent": "both", "pretrain_tips": None}
 """What the shipped profile's settings (experiments[0].settings) must say of the command above."""
 
 
