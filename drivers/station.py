@@ -387,15 +387,7 @@ class _Reader:
                 self.problem(f"{field}.driver", f"unknown controller driver {name!r} (expected {choices})")
             return None, None
         self.known(entry, field, ("driver",) + tuple(named.fields))
-        values = {}
-        usable = True
-        for key, spec in named.fields.items():
-            found = self.setting(entry, key, field, spec)
-            if found is _REFUSED:
-                usable = False
-            else:
-                values[key] = found
-        return named, (named.config(**values) if usable else None)
+        return named, self.driver_config(entry, field, named)
 
     def controller_axes(self, data: Any, driver: ControllerDriver | None, config: Any) -> dict[str, AxisConfig]:
         if data is None:
@@ -690,6 +682,10 @@ class _Reader:
             return None
         if "gain_volts_per_amp" in entry:
             self.problem(f"{field}.gain_volts_per_amp", f"{named.fixed_gain_refusal}; remove the fixed gain")
+        return self.driver_config(entry, field, named)
+
+    def driver_config(self, entry: dict, field: str, named: Any) -> Any:
+        """A driver's config from its fields in `entry` (each checked by `setting`), None if any was refused."""
         values = {}
         usable = True
         for key, spec in named.fields.items():
