@@ -113,6 +113,30 @@ class Nonstationarity:
     drift: Drift | None = None
     seed: int = 0
 
+    @classmethod
+    def of(cls, tip_changes: float, drift: float, seed: int) -> "Nonstationarity | None":
+        """The model of `--tip-changes P` and `--drift V` (0: not at all), None if neither changes anything.
+
+        Raises ValueError naming the option whose value is out of bounds."""
+        try:
+            changes = TipChanges(tip_changes) if tip_changes != 0 else None
+        except ValueError:
+            raise ValueError(f"--tip-changes must be a probability from 0 to 1, got {tip_changes}") from None
+        try:
+            moving = Drift(drift) if drift != 0 else None
+        except ValueError as exc:
+            raise ValueError(f"--drift: {exc}") from None
+        return None if changes is None and moving is None else cls(changes, moving, seed=seed)
+
+    def describe(self) -> str:
+        """E.g. 'the apex changes before an episode with probability 0.02; drift 0.003 Å per step'."""
+        words = []
+        if self.changes is not None and self.changes.probability:
+            words.append(f"the apex changes before an episode with probability {self.changes.probability:g}")
+        if self.drift is not None and self.drift.angstrom_per_step:
+            words.append(f"drift {self.drift.angstrom_per_step:g} Å per step")
+        return "; ".join(words)
+
     @property
     def active(self) -> bool:
         """Does anything change at all? (A probability or a drift of 0 changes nothing.)"""
@@ -163,10 +187,3 @@ class RunHistory:
         if drift is not None:
             self.heading = drift.first_heading(self.rng) if self.episode == 1 else drift.next_heading(self.heading, self.rng)
         return changed
-
-    def true_positions(self, positions_angstrom: np.ndarray) -> np.ndarray:
-        """Where the tip truly is for commanded positions (m, 3) of this episode, Å."""
-        drift = self.model.drift
-        if drift is None or drift.angstrom_per_step == 0:
-            return positions_angstrom
-        return positions_angstrom + drift.offset(positions_angstrom, np.full(len(positions_angstrom), self.heading))

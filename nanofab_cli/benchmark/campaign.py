@@ -22,7 +22,7 @@ from typing import Any, Callable, Sequence
 
 from drivers.signals import stop_signals
 from drivers.simulated.corridor import load_trajectory
-from drivers.simulated.nonstationary import Drift, Nonstationarity, TipChanges
+from drivers.simulated.nonstationary import Nonstationarity
 from drivers.simulated.population import DrawnTip, TipRanges, draw_tip, load_ranges
 from drivers.simulated.tip import SimulatedTip
 from nanofab_cli.agent import VARIANTS
@@ -137,17 +137,7 @@ class SimulateSettings:
 
     def nonstationarity(self) -> Nonstationarity | None:
         """How the runs' tips change and drift, None if they do not (both 0)."""
-        try:
-            changes = TipChanges(self.tip_changes) if self.tip_changes != 0 else None
-        except ValueError:
-            raise ValueError(f"--tip-changes must be a probability from 0 to 1, got {self.tip_changes}") from None
-        try:
-            drift = Drift(self.drift) if self.drift != 0 else None
-        except ValueError as exc:
-            raise ValueError(f"--drift: {exc}") from None
-        if changes is None and drift is None:
-            return None
-        return Nonstationarity(changes, drift, seed=self.seed)
+        return Nonstationarity.of(self.tip_changes, self.drift, self.seed)
 
     def single_tip_options(self) -> list[str]:
         """The options of the single tip set to other than their defaults, as the user wrote them."""

@@ -82,8 +82,7 @@ def lift(tip, agent, replace_memory, profiles_root, station, trajectory, tip_str
     try:
         target = session.station_for(request)
         if station is None:
-            changing = "".join([f"; the apex changes before an episode with probability {tip_changes:g}" if tip_changes else "",
-                                f"; drift {drift:g} Å per step" if drift else ""])
+            changing = "" if target.nonstationarity is None else f"; {target.nonstationarity.describe()}"
             console.print(f"lift: on the simulated microscope (no --station given; {target.tip.describe()}{changing}; "
                           f"seed {seed})", markup=False)
         try:

@@ -88,7 +88,7 @@ def simulate(runs, agent, trajectory, tip_strength, turn_degrees, mirror, bend_d
         say(f"simulate: {runs} run(s) of {agent}, corridor around the {source}, tip strength {tip_strength:g}, seed {seed}")
     model = settings.nonstationarity()
     if model is not None:
-        say(f"simulate: the tips change and drift: {_nonstationarity_words(settings)}")
+        say(f"simulate: the tips change and drift: {model.describe()}")
     try:
         with SimulationProgress(settings.variants, runs) as on_progress:
             outcome = campaign.run(settings, tip, on_progress, save_agent_to=save_agent)
@@ -102,16 +102,6 @@ def simulate(runs, agent, trajectory, tip_strength, turn_degrees, mirror, bend_d
         fail(not_written)
     if save_agent is not None and not outcome.saved_agent:
         fail(f"no run succeeded, so no agent was written to {save_agent}", code=1)
-
-
-def _nonstationarity_words(settings) -> str:
-    """E.g. 'the apex changes before an episode with probability 0.02; drift 0.002 Å per step'."""
-    words = []
-    if settings.tip_changes:
-        words.append(f"the apex changes before an episode with probability {settings.tip_changes:g}")
-    if settings.drift:
-        words.append(f"drift {settings.drift:g} Å per step")
-    return "; ".join(words)
 
 
 def _pretraining_counts(pretrain_tips: int, save_agent: Path | None) -> tuple[int, int]:

@@ -12,7 +12,7 @@ from pathlib import Path
 from typing import Any, Callable
 
 from drivers.factory import SimulatedStation, open_microscope
-from drivers.simulated.nonstationary import Drift, Nonstationarity, TipChanges
+from drivers.simulated.nonstationary import Nonstationarity
 from drivers.simulated.tip import SimulatedTip
 from nanofab_cli.agent import kinds
 from nanofab_cli.episode.detection import Calibration
@@ -68,9 +68,7 @@ class LiftRequest:
 
     def nonstationarity(self) -> Nonstationarity | None:
         """How the simulated microscope's tip changes and drifts (run 0 of the seed's streams); None if not at all."""
-        changes = TipChanges(self.tip_changes) if self.tip_changes else None
-        drift = Drift(self.drift) if self.drift else None
-        return None if changes is None and drift is None else Nonstationarity(changes, drift, seed=self.seed)
+        return Nonstationarity.of(self.tip_changes, self.drift, self.seed)
 
 
 SIMULATED_MICROSCOPE_OPTIONS = {
