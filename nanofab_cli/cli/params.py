@@ -246,14 +246,29 @@ class OneLineText(click.ParamType):
         return text
 
 
+def _prefixed(prefix: str):
+    """An option group's help texts, each starting with `prefix` (lift: "Simulated microscope: ") or capitalised."""
+    return lambda text: prefix + text if prefix else text[0].upper() + text[1:]
+
+
+def _option_group(options: list):
+    """A decorator applying `options` to a command, listed in this order."""
+
+    def decorate(command):
+        for option in reversed(options):  # applied bottom up: listed in this order
+            command = option(command)
+        return command
+
+    return decorate
+
+
 def tip_transform_options(prefix: str = ""):
     """--turn, --mirror, --bend and --steepness: a simulated tip's transforms (SimulatedTip), for lift and simulate.
 
     `prefix` starts each help text (lift: "Simulated microscope: "). The values arrive as turn_degrees,
     mirror, bend_degrees and steepness."""
 
-    def help_(text: str) -> str:
-        return prefix + text if prefix else text[0].upper() + text[1:]
+    help_ = _prefixed(prefix)
 
     options = [
         click.option("--turn", "turn_degrees", type=ANGLE, default=0.0, show_default=True, metavar="DEG",
@@ -265,12 +280,7 @@ def tip_transform_options(prefix: str = ""):
                      help=help_("scale the trajectory's lateral distances from the z axis (above 1 it leans more).")),
     ]
 
-    def decorate(command):
-        for option in reversed(options):  # applied bottom up: listed in this order
-            command = option(command)
-        return command
-
-    return decorate
+    return _option_group(options)
 
 
 def nonstationarity_options(prefix: str = ""):
@@ -278,8 +288,7 @@ def nonstationarity_options(prefix: str = ""):
 
     For lift and simulate; `prefix` as in tip_transform_options. The values arrive as tip_changes, drift."""
 
-    def help_(text: str) -> str:
-        return prefix + text if prefix else text[0].upper() + text[1:]
+    help_ = _prefixed(prefix)
 
     options = [
         click.option("--tip-changes", "tip_changes", type=PROBABILITY, default=0.0, show_default=True, metavar="P",
@@ -292,12 +301,7 @@ def nonstationarity_options(prefix: str = ""):
                                 "bonding point again.")),
     ]
 
-    def decorate(command):
-        for option in reversed(options):
-            command = option(command)
-        return command
-
-    return decorate
+    return _option_group(options)
 
 
 SEED = Count(0, SEED_MAX, why=" (2**63 - 1)")
