@@ -45,6 +45,12 @@ class AgentKind:
     """`module:attribute` of its interface.ProfileArrays: its files of arrays in a tip's profile."""
     figure: str | None
     """The report's figure of its snapshots (report/build.py's FIGURE_NAMES key), None if it has none."""
+    memory: str
+    """`module:attribute` of its estimate of one run's peak memory in a simulation, bytes:
+    f(variant, max_episodes, options) (benchmark/capacity.py plans `simulate --runs` with it)."""
+    settings: tuple[str, ...] = ()
+    """The settings of a simulation that are options of this kind (the Q-agent's bounded_target, which
+    `simulate --paper-target` turns off); a kind is given only its own."""
 
     @property
     def default_variant(self) -> str:
@@ -59,6 +65,14 @@ class AgentKind:
                options: Mapping[str, Any] | None = None) -> LiftingAgent:
         """A new agent of `runs` runs of `variant` (default: the kind's default), seeded, with the kind's `options`."""
         return self.agent_type().create(variant or self.default_variant, runs, seed=seed, options=options)
+
+    def options_of(self, settings: Mapping[str, Any]) -> dict[str, Any]:
+        """Of a simulation's settings, those that are options of this kind."""
+        return {name: value for name, value in settings.items() if name in self.settings}
+
+    def bytes_per_run(self, variant: str, max_episodes: int, options: Mapping[str, Any] | None = None) -> int:
+        """One run's peak memory in a simulation of `max_episodes` episodes (imported now: it may load torch)."""
+        return int(_resolve(self.memory)(variant, max_episodes, options))
 
     def from_state(self, state: dict[str, Any]) -> LiftingAgent:
         """The agent whose state_dict `state` is (a tip's memory, a pretrained agent)."""
@@ -81,6 +95,8 @@ Q_NETWORK = AgentKind(
     agent_class="nanofab_cli.agent.learner:Agent",
     profile_arrays="nanofab_cli.agent.q_profile:ARRAYS",
     figure="value_function",
+    memory="nanofab_cli.agent.q_memory:estimate",
+    settings=("bounded_target",),
 )
 
 KINDS: dict[str, AgentKind] = {kind.name: kind for kind in (Q_NETWORK,)}

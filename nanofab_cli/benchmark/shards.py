@@ -16,6 +16,7 @@ from typing import Any, Callable, Protocol, Sequence
 
 from drivers.simulated.nonstationary import Nonstationarity
 from drivers.simulated.tip import SimulatedTip, TipBatch
+from nanofab_cli.agent import kinds
 from nanofab_cli.agent.interface import LiftingAgent
 from nanofab_cli.benchmark.runner import Progress, VariantResult, simulate_variant
 
@@ -59,8 +60,8 @@ class ShardTask:
     """How the runs' tips change and drift (each run's stream of the campaign's seed and its number); None: never."""
 
     def agent_options(self) -> dict[str, Any]:
-        """The settings of the agents' configuration the task sets (passed on to their kind, which knows them)."""
-        return {"bounded_target": self.bounded_target}
+        """The settings of the task that are options of its agents' kind (passed on to the kind, which knows them)."""
+        return kinds.of_variant(self.variant).options_of({"bounded_target": self.bounded_target})
 
     def tips(self) -> TipBatch:
         """The tip of each of the shard's runs, in the order of `runs`."""

@@ -126,6 +126,11 @@ class TallyArrays:
 
 ARRAYS = TallyArrays()
 
+
+def bytes_per_run(variant: str, max_episodes: int, options: Mapping[str, Any] | None = None) -> int:
+    """Its rupture counts and a generator's state."""
+    return LAYERS * ACTIONS * 4 + 5056
+
 TALLY = kinds.AgentKind(
     name="tally",
     summary="counts ruptures per z layer and action; acts where the bond broke least",
@@ -133,6 +138,7 @@ TALLY = kinds.AgentKind(
     agent_class="tests.agent.toy_kind:TallyAgent",
     profile_arrays="tests.agent.toy_kind:ARRAYS",
     figure=None,
+    memory="tests.agent.toy_kind:bytes_per_run",
 )
 
 

@@ -2,7 +2,7 @@
 
 import pytest
 
-from nanofab_cli.agent import VARIANTS, AgentConfig
+from nanofab_cli.agent import VARIANTS, AgentConfig, q_memory
 from nanofab_cli.benchmark import campaign, capacity
 
 
@@ -17,7 +17,7 @@ def test_the_peak_grows_with_runs_episodes_and_variants():
 
 
 def test_a_run_is_planned_with_at_least_its_agent_and_its_longest_experience():
-    per_run = capacity.bytes_per_run(AgentConfig(), 150)
+    per_run = q_memory.bytes_per_run(AgentConfig(), 150)
     # 150 episodes of at most 140 steps, 40 bytes a transition, and the live + target networks
     assert per_run > 150 * 140 * 40 + 2 * 1236 * 4
     assert per_run < 20 * 2**20  # and not absurdly more (measured: 1.8 MB in a hard case)
@@ -59,3 +59,13 @@ def test_runs_per_shard_are_bounded_by_the_run_tag_of_the_lattice_keys(monkeypat
     row, _ = lattice.split_key(lattice.key(torch.zeros(1, 3, dtype=torch.long), torch.tensor([campaign.MAX_RUNS_PER_SHARD])))
     assert int(row) != campaign.MAX_RUNS_PER_SHARD
 
+
+
+def test_each_kind_estimates_its_own_runs(monkeypatch):
+    from tests.agent import toy_kind
+
+    toy_kind.register(monkeypatch)
+    tally, both = plan(1, variants=("tally",)), plan(1)
+    assert tally.bytes_per_run("tally") == toy_kind.bytes_per_run("tally", 150)
+    assert both.bytes_per_run("both") == q_memory.bytes_per_run(AgentConfig(), 150)
+    assert plan(100, variants=("tally",)).peak_bytes() < plan(100).peak_bytes()

@@ -94,3 +94,14 @@ def test_a_task_with_the_wrong_number_of_tips_is_refused():
     task = ShardTask("both", (0, 1, 2), 2, 20, True, (SimulatedTip(), SimulatedTip()))
     with pytest.raises(ValueError, match="2 tips for 3 runs"):
         task.tips()
+
+
+def test_a_kind_is_given_only_the_settings_that_are_its_own(monkeypatch):
+    from tests.agent import toy_kind
+
+    toy_kind.register(monkeypatch)
+    assert TASK.agent_options() == {"bounded_target": True}
+    tally = ShardTask("tally", (0, 1), 3, 2, False, SimulatedTip())
+    assert tally.agent_options() == {}
+    # and it runs: the tally agent takes no bounded_target, which it would refuse
+    assert len(run_shard(tally).runs) == 2
