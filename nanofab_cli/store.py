@@ -107,11 +107,13 @@ def default_root() -> Path:
     return Path(os.environ.get(PROFILES_ENV, "profiles"))
 
 
-def pretrained_path() -> Path:
-    """The shipped pretrained agent (the paper's P-agent), found from any working directory."""
+def pretrained_path(kind: str = kinds.DEFAULT_KIND) -> Path:
+    """The shipped pretrained agent of a kind, found from any working directory: profiles/pretrained/ for the
+    paper's P-agent, profiles/pretrained-<kind>/ for another kind's; $NANOFAB_PRETRAINED for either."""
     if os.environ.get(PRETRAINED_ENV):
         return Path(os.environ[PRETRAINED_ENV])
-    return Path(__file__).resolve().parent.parent / "profiles" / "pretrained"
+    name = "pretrained" if kind == kinds.DEFAULT_KIND else f"pretrained-{kind}"
+    return Path(__file__).resolve().parent.parent / "profiles" / name
 
 
 @dataclass
@@ -487,13 +489,27 @@ def _decode(path: Path, remedy: str, decode: Any) -> Any:
         raise _damaged(path, exc, remedy) from None
 
 
-def load_pretrained() -> TipMemory:
-    """The shipped P-agent's memory."""
-    store = TipStore(pretrained_path(), "pretrained")
+def load_pretrained(kind: str = kinds.DEFAULT_KIND) -> TipMemory:
+    """The shipped pretrained memory of a kind of agent (the paper's P-agent by default)."""
+    memory = _load_pretrained_at(pretrained_path(kind), kind)
+    if memory.agent_kind != kind:
+        raise ProfileError(f"{pretrained_path(kind)}: the pretrained agent there is of the {memory.agent_kind} kind, "
+                           f"not {kind}; point ${PRETRAINED_ENV} at a pretrained {kind} agent, or unset it")
+    return memory
+
+
+def load_pretrained_of_any_kind() -> TipMemory:
+    """The pretrained memory at the default pretrained path (the paper's P-agent, or $NANOFAB_PRETRAINED's of any kind)."""
+    return _load_pretrained_at(pretrained_path(), kinds.DEFAULT_KIND)
+
+
+def _load_pretrained_at(folder: Path, kind: str) -> TipMemory:
+    store = TipStore(folder, "pretrained")
     if not store.exists():
-        raise ProfileError(f"{store.folder}: no pretrained agent found there (set {PRETRAINED_ENV} or regenerate it)")
-    remedy = (f"restore the shipped agent (git checkout -- profiles/pretrained), or point ${PRETRAINED_ENV} "
-              "at one made by nanofab simulate --save-agent")
+        raise ProfileError(f"{store.folder}: no pretrained {kind} agent found there (set {PRETRAINED_ENV} or "
+                           f"regenerate it)")
+    remedy = (f"restore the shipped agent (git checkout -- profiles/{store.folder.name}), or point "
+              f"${PRETRAINED_ENV} at one made by nanofab simulate --save-agent")
     return load_generation(store.current_generation(), remedy=remedy)
 
 

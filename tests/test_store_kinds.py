@@ -112,7 +112,7 @@ def test_a_profile_of_a_kind_this_nanofab_does_not_know_is_refused_in_one_line(t
     message = str(refused.value)
     assert "\n" not in message
     assert message.startswith(f"{folder / 'meta.yaml'}: agent_kind: 'tally' is not a kind of agent this nanofab "
-                              f"knows (it knows q-network); read this profile with the nanofab that wrote it")
+                              f"knows (it knows q-network, corridor-planner); read this profile with the nanofab that wrote it")
     assert "afresh" not in message  # the profile is not damaged: nothing to start over
     assert {p.name: p.read_bytes() for p in folder.iterdir()} == before
 

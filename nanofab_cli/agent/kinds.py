@@ -2,8 +2,9 @@
 
 A kind is a way of lifting with its own state: the paper's Q-agent (`q-network`: a dueling
 Q-network trained by Expected SARSA on prioritized replay and Dyna-style model samples, with rupture
-avoidance) is the one kind so far. Its four variants (Fig. 2D) are its configurations, and they are
-the `simulate --agent` choices; a profile records the kind of its agent, so that a tip keeps it.
+avoidance), whose four variants (Fig. 2D) are its configurations, and the corridor planner
+(`corridor-planner`, variant `plan`: agent/corridor_planner.py). The variants of all kinds are the
+`simulate --agent` choices; a profile records the kind of its agent, so that a tip keeps it.
 
 This module and everything it imports load no torch: `simulate --help`, the report of a results
 file and the profile's metadata read the registry without it. A kind names its agent class and its
@@ -20,6 +21,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Mapping
 
 from nanofab_cli.agent.config import VARIANTS as Q_NETWORK_VARIANTS
+from nanofab_cli.agent.planner_config import VARIANTS as CORRIDOR_PLANNER_VARIANTS
 
 if TYPE_CHECKING:
     from nanofab_cli.agent.interface import LiftingAgent, ProfileArrays
@@ -99,7 +101,17 @@ Q_NETWORK = AgentKind(
     settings=("bounded_target",),
 )
 
-KINDS: dict[str, AgentKind] = {kind.name: kind for kind in (Q_NETWORK,)}
+CORRIDOR_PLANNER = AgentKind(
+    name="corridor-planner",
+    summary="believes the bond holds in a corridor, draws one from what the episodes showed, plans a lattice path along it",
+    variants=CORRIDOR_PLANNER_VARIANTS,
+    agent_class="nanofab_cli.agent.corridor_planner:CorridorPlanner",
+    profile_arrays="nanofab_cli.agent.corridor_profile:ARRAYS",
+    figure=None,
+    memory="nanofab_cli.agent.planner_config:bytes_per_run",
+)
+
+KINDS: dict[str, AgentKind] = {kind.name: kind for kind in (Q_NETWORK, CORRIDOR_PLANNER)}
 """Every kind this nanofab knows, by name, in the order the report and `simulate --agent` list them."""
 
 DEFAULT_KIND = Q_NETWORK.name

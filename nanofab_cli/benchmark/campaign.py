@@ -26,12 +26,18 @@ from drivers.simulated.nonstationary import Nonstationarity
 from drivers.simulated.population import DrawnTip, TipRanges, draw_tip, load_ranges
 from drivers.simulated.tip import SimulatedTip
 from nanofab_cli.agent import VARIANTS
+from nanofab_cli.agent.kinds import Q_NETWORK
+
 from nanofab_cli.files import nearest_existing, write_test_problem
 from nanofab_cli.benchmark import capacity
 from nanofab_cli.benchmark.pool import LocalPool, StopOnSignal
 from nanofab_cli.benchmark.results import episode_statistics, results_document, write_json_atomically
 from nanofab_cli.benchmark.runner import Progress, VariantResult
 from nanofab_cli.benchmark.shards import Executor, InProcess, Shard, ShardTask, merge
+
+FIG_2D_VARIANTS = Q_NETWORK.variants
+"""`simulate --agent all`: the four variants of the paper's Q-agent that Fig. 2D compares."""
+
 
 MAX_RUNS_PER_SHARD = 2**15
 """The environment model tags each lattice key with its run's row in 15 bits (`agent.lattice.key`)."""
@@ -146,7 +152,7 @@ class SimulateSettings:
 
     @property
     def variants(self) -> tuple[str, ...]:
-        return VARIANTS if self.agent == "all" else (self.agent,)
+        return FIG_2D_VARIANTS if self.agent == "all" else (self.agent,)
 
     def as_dict(self) -> dict[str, Any]:
         d = asdict(self)

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import click
 
+from nanofab_cli.agent.kinds import KINDS as KIND_NAMES
 from nanofab_cli.cli import params
 from nanofab_cli.cli.console import LiftDisplay, console, fail, lift_summary_table, say
 from nanofab_cli.cli.stopping import end, quiet_observer, quietly, silence_terminal, stopped_line, with_where_left
@@ -47,6 +48,9 @@ class ScriptOperator:
               help="Start the tip from the shipped pretrained agent (P) or from random weights (R). "
                    "Without it the tip continues its own memory.")
 @click.option("--replace-memory", is_flag=True, help="Allow --agent to replace an existing memory without asking.")
+@click.option("--agent-kind", type=click.Choice(list(KIND_NAMES)),
+              help="The kind of a new memory's agent: q-network (the paper's, the default for a new tip) or "
+                   "corridor-planner (plans a path through the corridor it believes in). A tip keeps its kind.")
 @click.option("--profiles", "profiles_root", type=click.Path(path_type=Path, file_okay=False),
               envvar="NANOFAB_PROFILES", default="profiles", show_default=True, help="Profiles root (or $NANOFAB_PROFILES).")
 @click.option("--station", type=params.STATION,
@@ -65,7 +69,7 @@ class ScriptOperator:
 @click.option("--dry-run", is_flag=True, help="Real instruments: log every command that would be sent, send none.")
 @click.option("--on-pause", type=click.Choice(["quit", "resume", "discard"]), default="quit", show_default=True,
               help="Without a terminal: what a pause does.")
-def lift(tip, agent, replace_memory, profiles_root, station, trajectory, tip_strength, turn_degrees, mirror,
+def lift(tip, agent, replace_memory, agent_kind, profiles_root, station, trajectory, tip_strength, turn_degrees, mirror,
          bend_degrees, steepness, tip_changes, drift, seed, max_episodes, log_path, dry_run, on_pause) -> None:
     """Lift one molecule out of the layer with the tip's agent (one experiment of several episodes)."""
     from drivers.errors import DriverError
@@ -78,7 +82,7 @@ def lift(tip, agent, replace_memory, profiles_root, station, trajectory, tip_str
     interactive = sys.stdin.isatty() and sys.stdout.isatty()
     request = session.LiftRequest(tip, profiles_root, agent, replace_memory, station, trajectory, tip_strength,
                                   turn_degrees, mirror, bend_degrees, steepness, seed, max_episodes, log_path, dry_run,
-                                  tip_changes=tip_changes, drift=drift)
+                                  tip_changes=tip_changes, drift=drift, agent_kind=agent_kind)
     try:
         target = session.station_for(request)
         if station is None:

@@ -17,7 +17,8 @@ AGENT_CHOICES = VARIANTS + ("all",)
 @click.option("--runs", type=params.Count(1), default=80, show_default=True,
               help="Independent runs per agent (bounded by the machine's memory; the limit is said when exceeded).")
 @click.option("--agent", "agent", type=click.Choice(AGENT_CHOICES), default="both", show_default=True,
-              help="Agent variant; 'all' runs the four variants of Fig. 2D.")
+              help="Agent variant: the paper's four of Fig. 2D (both, its reference, is the default), or plan, the "
+                   "corridor planner; 'all' runs the four variants of Fig. 2D.")
 @click.option("--trajectory", type=params.TRAJECTORY,
               help="Recorded successful trajectory (columns x y z in Å) to build the corridor around.")
 @click.option("--tip-strength", type=params.TIP_STRENGTH, default=1.0, show_default=True,

@@ -25,7 +25,8 @@ from nanofab_cli.episode.engine import (
     Operator,
     new_experiment,
 )
-from nanofab_cli.store import ProfileError, TipMemory, TipStore, load_pretrained
+from nanofab_cli.profile_schema import SNAPSHOT_FIELD
+from nanofab_cli.store import ProfileError, TipMemory, TipStore, load_pretrained, load_pretrained_of_any_kind
 
 log = logging.getLogger(__name__)
 
@@ -59,6 +60,9 @@ class LiftRequest:
     """The simulated microscope's tip: the probability that its apex changes before an episode (nonstationary.py)."""
     drift: float = 0.0
     """The simulated microscope's tip: how fast the true tip drifts from the commanded one, Å per step."""
+    agent_kind: str | None = None
+    """The kind of a new memory's agent (agent/kinds.py); None: the tip's own kind, or the paper's Q-agent for a
+    new tip. A tip keeps its kind: another is given to it only with --agent and --replace-memory."""
 
     def simulated_microscope_options(self) -> list[str]:
         """The options of the simulated microscope set to other than their defaults, as the user wrote them."""
@@ -78,18 +82,20 @@ SIMULATED_MICROSCOPE_OPTIONS = {
 """The options that describe the simulated microscope's tip, and their fields."""
 
 
-def starting_memory(tip: str, origin: str, seed: int, kind: str = kinds.DEFAULT_KIND) -> TipMemory:
-    """A tip memory from the shipped P-agent (of its own kind) or a fresh agent of `kind` (R-agent), seeded.
+def starting_memory(tip: str, origin: str, seed: int, kind: str | None = None) -> TipMemory:
+    """A tip memory from the shipped pretrained agent of `kind` (P-agent) or a fresh agent of `kind` (R-agent), seeded.
+
+    Without a kind: the pretrained agent found at the pretrained path, of whatever kind it is, or a fresh Q-agent.
 
     What the pretrained agent knew came from another tip: it is marked inherited, and its random
     generator starts from this tip's seed."""
     if origin == "pretrained":
-        pretrained = load_pretrained()
+        pretrained = load_pretrained(kind) if kind is not None else load_pretrained_of_any_kind()
         agent = kinds.get(pretrained.agent_kind).from_state(pretrained.agent_state)
         agent.reseed(seed)
         agent.mark_inherited()
         return TipMemory(tip=tip, agent_state=agent.state_dict(), agent_kind=agent.kind, origin="pretrained")
-    agent = kinds.get(kind).create(runs=1, seed=seed)
+    agent = kinds.get(kind or kinds.DEFAULT_KIND).create(runs=1, seed=seed)
     return TipMemory(tip=tip, agent_state=agent.state_dict(), agent_kind=agent.kind, origin="fresh")
 
 
@@ -141,17 +147,28 @@ def open_tip(request: LiftRequest) -> OpenedTip:
                 f"tip {request.tip} already has a memory of {episodes} episode(s); "
                 f"confirm, or pass --replace-memory to start it from the {request.agent} agent"
             )
+        kind = request.agent_kind or (existing.agent_kind if existing is not None else None)
+        if existing is not None and request.agent is None and kind != existing.agent_kind:
+            raise MemoryExistsError(
+                f"tip {request.tip} has a memory of the {existing.agent_kind} agent, and a tip keeps its kind of "
+                f"agent; pass --agent fresh --replace-memory to give it a new {kind} agent"
+            )
         if existing is None or request.agent is not None:
             origin = request.agent or "fresh"
-            memory = starting_memory(request.tip, origin, request.seed)
+            memory = starting_memory(request.tip, origin, request.seed, kind)
             if existing is not None:
                 memory.episodes, memory.experiments = existing.episodes, existing.experiments
                 memory.created = existing.created
                 if memory.experiment_in_progress:
                     memory.experiments[-1]["state"] = "abandoned"
-                notes.append(f"tip {request.tip}: memory replaced by the {origin} agent")
+                dropped = ""
+                if memory.agent_kind != existing.agent_kind:  # the log stays; another kind's snapshots are not ours
+                    for record in memory.episodes:
+                        record.pop(SNAPSHOT_FIELD, None)
+                    dropped = f" (the episode log is kept, without the {existing.agent_kind} agent's snapshots)"
+                notes.append(f"tip {request.tip}: memory replaced by the {origin} {memory.agent_kind} agent{dropped}")
             else:
-                notes.append(f"tip {request.tip}: new memory from the {origin} agent")
+                notes.append(f"tip {request.tip}: new memory from the {origin} {memory.agent_kind} agent")
         else:
             memory = existing
         running = memory.experiment_in_progress

@@ -102,11 +102,13 @@ def test_the_variants_are_written_once_and_read_by_simulate_and_the_report():
     from nanofab_cli.cli.simulate import AGENT_CHOICES
     from nanofab_cli.report.sources import PAPER_ORDER
 
-    assert kinds.VARIANTS == config.VARIANTS == ("both", "model-based", "rupture-avoidance", "baseline")
+    assert config.VARIANTS == ("both", "model-based", "rupture-avoidance", "baseline")
+    assert kinds.VARIANTS == config.VARIANTS + ("plan",)  # Fig. 2D's four first, then the corridor planner
     assert AGENT_CHOICES == kinds.VARIANTS + ("all",)
     assert PAPER_ORDER == kinds.VARIANTS
-    for variant in kinds.VARIANTS:
+    for variant in config.VARIANTS:
         assert kinds.of_variant(variant) is kinds.Q_NETWORK
+    assert kinds.of_variant("plan") is kinds.CORRIDOR_PLANNER
 
 
 def test_the_registry_and_the_variants_load_no_torch():
@@ -121,7 +123,7 @@ def test_the_registry_and_the_variants_load_no_torch():
 
 def test_an_unknown_kind_or_variant_is_refused_naming_the_known_ones():
     with pytest.raises(kinds.UnknownKindError, match=r"'planner' is not a kind of agent this nanofab knows "
-                                                     r"\(it knows q-network\)"):
+                                                     r"\(it knows q-network, corridor-planner\)"):
         kinds.get("planner")
     with pytest.raises(kinds.UnknownKindError, match="choose one of both, model-based, rupture-avoidance, baseline"):
         kinds.of_variant("greedy")

@@ -1,0 +1,372 @@
+"""The corridor planner (kind `corridor-planner`): believe in a corridor, sample one, plan a lattice path along it.
+
+The paper's state is the tip's Cartesian position and its transitions are known ("Exploiting the
+Cartesian state description"), so everything an episode shows is exact: every position the tip passed
+held the bond, and the position where it ruptured did not. This agent keeps exactly that evidence and
+nothing learned by gradient:
+
+1. **Belief.** The bond holds inside a corridor: at each height z the positions within a radius rho(z)
+   of a centre c(z), and the centre rises from the bonding point and turns smoothly (paper Fig. 2A: a
+   tube around a reference trajectory). A population of such corridors (particles) is filtered layer by
+   layer up the lattice (each z layer is 0.1 Å higher, every action climbs one): each particle's centre
+   moves with a lateral velocity that wanders, its radius wanders, and at each layer it is weighted by
+   how well it explains the evidence there (each held position inside, each rupture outside, through a
+   soft edge of width `edge`). Evidence counts less the older it is (`memory` per episode), because the
+   apex can change; what a pretrained memory knew of another tip counts `inherited_weight` as much.
+2. **Exploration by sampling** (Thompson sampling). Before each episode one corridor is drawn from the
+   belief by tracing one particle's ancestry down the layers. Where the evidence is thick the draws
+   agree; above it, where no episode has been, they differ, so the agent tries a new continuation in
+   proportion to its uncertainty instead of walking again into the trap that broke the bond.
+3. **Plan.** Over the lattice layers, a dynamic programme finds from every position of a window around
+   the drawn centre the path to the success height with the best chance that the bond holds all the way
+   (the drawn corridor's chance at each position, overridden where there is evidence: a recent rupture
+   position is avoided, a recent held one trusted). The agent then acts by that plan.
+
+Batched over runs (one leading run dimension, no loop over runs), no I/O; its state is the evidence,
+the drawn corridor, the episode counts and its random generator (`corridor_profile.py` writes it).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict
+from typing import Any, Mapping
+
+import torch
+
+from nanofab_cli.agent import lattice
+from nanofab_cli.agent.planner_config import LAYERS, VARIANTS, PlannerConfig, config_with
+
+_LATERAL = torch.tensor(lattice.LATERAL_STEP_ANGSTROM)
+_ACTION_LATERAL = lattice.ACTION_STEPS[:, :2]  # (5, 2) lateral lattice step of each action
+
+
+HELD, RUPTURED = 1, -1
+"""An episode's outcome at a layer (0: it did not reach that layer)."""
+
+
+class CorridorPlanner:
+    """Evidence, drawn corridor and plan of `runs` independent runs (interface.LiftingAgent)."""
+
+    kind = "corridor-planner"
+
+    def __init__(self, config: PlannerConfig, runs: int, seed: int = 0):
+        self.config = config
+        self.generator = torch.Generator().manual_seed(seed)
+        self.episodes = torch.zeros(runs, dtype=torch.long)
+        # The evidence: per run and recorded episode, the lateral lattice position at each layer and its outcome.
+        self.trail = torch.zeros(runs, 0, LAYERS + 1, 2, dtype=torch.int16)
+        self.outcome = torch.zeros(runs, 0, LAYERS + 1, dtype=torch.int8)
+        self.recorded = torch.zeros(runs, 0, dtype=torch.long)
+        """The episode (of the run's own count) each evidence row belongs to; -1: inherited from another tip."""
+        self._current = torch.full((runs,), -1, dtype=torch.long)
+        """The evidence row of each run's episode in progress (-1: none yet)."""
+        self.corridor = torch.zeros(runs, LAYERS + 1, 3)
+        """The drawn corridor: centre x, y (Å) and radius (Å) at each layer."""
+        self.corridor[..., 2] = config.radius
+        self._policy: torch.Tensor | None = None
+        self._draw()
+
+    @classmethod
+    def create(cls, variant: str, runs: int, seed: int = 0,
+               options: Mapping[str, Any] | None = None) -> "CorridorPlanner":
+        if variant not in VARIANTS:
+            raise ValueError(f"unknown variant {variant!r} of the corridor planner; it has {', '.join(VARIANTS)}")
+        config = config_with(options)
+        return cls(config, runs, seed=seed)
+
+    @property
+    def runs(self) -> int:
+        return self.episodes.shape[0]
+
+    # -- acting -------------------------------------------------------------------------------------
+
+    @torch.inference_mode()
+    def act(self, position_index: torch.Tensor) -> torch.Tensor:
+        """The plan's action at each run's lattice position (runs, 3); off the plan's window, towards its centre."""
+        policy = self._plan()
+        runs = self.runs
+        rows = torch.arange(runs)
+        layer = position_index[:, 2].clamp(0, LAYERS - 1)
+        centre = self._centre_index()[rows, layer]  # (runs, 2)
+        offset = position_index[:, :2] - centre
+        w = self.config.window
+        inside = (offset.abs() <= w).all(dim=1)
+        u, v = (offset + w).clamp(0, 2 * w).unbind(1)
+        planned = policy[rows, layer, u, v].long()
+        # Outside the window (a position the plan never leads to): the lateral step that closes the larger gap.
+        dx, dy = (-offset).unbind(1)
+        toward = torch.where(dx.abs() >= dy.abs(), torch.where(dx > 0, 1, 2), torch.where(dy > 0, 3, 4))
+        toward = torch.where((dx == 0) & (dy == 0), 0, toward)
+        return torch.where(inside, planned, toward)
+
+    # -- evidence -----------------------------------------------------------------------------------
+
+    def observe(self, s, a, r, s2, terminal, mask: torch.Tensor) -> None:
+        """Record where each masked run's tip went (lattice indices s2) and whether its bond held there."""
+        if not bool(mask.any()):
+            return
+        new = mask & (self._current < 0)
+        if bool(new.any()):
+            self._open_rows(new)
+        rows = mask.nonzero().squeeze(1)
+        layer = s2[rows, 2].clamp(0, LAYERS)
+        entry = self._current[rows]
+        self.trail[rows, entry, layer] = s2[rows, :2].to(torch.int16)
+        ruptured = terminal[rows] & (r[rows] < 0)
+        self.outcome[rows, entry, layer] = torch.where(ruptured, RUPTURED, HELD).to(torch.int8)
+
+    def _open_rows(self, new: torch.Tensor) -> None:
+        """A fresh evidence row for each run in `new` (its first step of an episode)."""
+        free = (self.recorded == -2)  # rows left empty by other runs' longer histories
+        has_free = free.any(dim=1)
+        need_column = bool((new & ~has_free).any())
+        if need_column:
+            runs = self.runs
+            self.trail = torch.cat([self.trail, torch.zeros(runs, 1, LAYERS + 1, 2, dtype=torch.int16)], dim=1)
+            self.outcome = torch.cat([self.outcome, torch.zeros(runs, 1, LAYERS + 1, dtype=torch.int8)], dim=1)
+            self.recorded = torch.cat([self.recorded, torch.full((runs, 1), -2, dtype=torch.long)], dim=1)
+            free = self.recorded == -2
+        rows = new.nonzero().squeeze(1)
+        column = free[rows].to(torch.int8).argmax(dim=1)
+        self.recorded[rows, column] = self.episodes[rows]
+        self._current[rows] = column
+
+    def end_episode(self) -> None:
+        """Count one more episode of every run; the next step opens a new evidence row."""
+        self.episodes += 1
+        self._current.fill_(-1)
+
+    def mark_inherited(self) -> None:
+        """Everything recorded so far came from another tip: it is kept, with inherited_weight."""
+        self.recorded = torch.where(self.recorded >= 0, torch.full_like(self.recorded, -1), self.recorded)
+        self.episodes.zero_()
+
+    def reseed(self, seed: int) -> None:
+        self.generator.manual_seed(seed)
+
+    # -- learning: belief, draw, plan --------------------------------------------------------------
+
+    @torch.inference_mode()
+    def train(self) -> int:
+        """Draw a corridor from the belief given all the evidence; the next act plans along it. Returns 0 steps."""
+        self._draw()
+        return 0
+
+    def evidence_weight(self) -> torch.Tensor:
+        """(runs, rows) the weight of each evidence row: memory^age, inherited_weight for another tip's; 0 empty."""
+        cfg = self.config
+        age = (self.episodes.unsqueeze(1) - 1 - self.recorded).clamp(min=0).double()
+        weight = torch.pow(torch.tensor(cfg.memory, dtype=torch.float64), age).float()
+        weight = torch.where(self.recorded == -1, torch.tensor(cfg.inherited_weight), weight)
+        return torch.where(self.recorded == -2, torch.tensor(0.0), weight)
+
+    def _draw(self) -> None:
+        """Filter the particles up the layers against the evidence and trace one particle's ancestry per run."""
+        cfg = self.config
+        runs, m = self.runs, cfg.particles
+        g = self.generator
+        position = self.trail.float() * _LATERAL  # (runs, rows, layers, 2) Å
+        outcome = self.outcome
+        weight = self.evidence_weight()  # (runs, rows)
+        heading = torch.rand(runs, m, generator=g) * (2 * math.pi)
+        turn_rate = cfg.turn_rate_spread * torch.randn(runs, m, generator=g)
+        speed = torch.rand(runs, m, generator=g) * cfg.start_speed
+        centre = torch.zeros(runs, m, 2)
+        log_radius = math.log(cfg.radius) + cfg.radius_spread * torch.randn(runs, m, generator=g)
+        log_weight = torch.zeros(runs, m)
+        states = torch.empty(LAYERS + 1, runs, m, 3)
+        parents = torch.empty(LAYERS + 1, runs, m, dtype=torch.long)
+        states[0] = torch.cat([centre, log_radius.exp().unsqueeze(-1)], dim=-1)
+        parents[0] = torch.arange(m)
+        identity = torch.arange(m).expand(runs, m)
+        limit = lattice.LATERAL_STEP_ANGSTROM
+        for k in range(1, LAYERS + 1):
+            turn_rate = turn_rate + cfg.turn_rate_noise * torch.randn(runs, m, generator=g)
+            heading = heading + turn_rate + cfg.heading_noise * torch.randn(runs, m, generator=g)
+            speed = (speed + cfg.speed_noise * torch.randn(runs, m, generator=g)).clamp(0.0, limit)
+            velocity = torch.stack([speed * torch.cos(heading), speed * torch.sin(heading)], dim=-1)
+            l1 = velocity.abs().sum(dim=-1, keepdim=True)
+            velocity = velocity * torch.clamp(limit / l1.clamp(min=1e-9), max=1.0)
+            centre = centre + velocity
+            log_radius = log_radius + cfg.radius_noise * torch.randn(runs, m, generator=g)
+            jump = torch.rand(runs, m, generator=g) < cfg.radius_jump
+            fresh = math.log(cfg.radius) + cfg.radius_spread * torch.randn(runs, m, generator=g)
+            log_radius = torch.where(jump, fresh, log_radius)
+            here = outcome[:, :, k]
+            if bool(here.any()):
+                radius = log_radius.exp()
+                d = _tube_distance(position[:, :, k], centre, velocity)  # (runs, m, rows)
+                margin = (radius.unsqueeze(-1) - d) / cfg.edge  # > 0 inside
+                sign = here.float().unsqueeze(1)  # +1 held, -1 ruptured, 0 none
+                log_weight = log_weight + (torch.nn.functional.logsigmoid(sign * margin)
+                                           * (sign != 0) * weight.unsqueeze(1)).sum(dim=-1)
+            parent = identity
+            log_weight = log_weight - log_weight.max(dim=1, keepdim=True).values
+            w = log_weight.exp()
+            ess = w.sum(dim=1) ** 2 / (w * w).sum(dim=1)
+            resample = ess < m / 2
+            if bool(resample.any()):
+                chosen = _systematic(w, g)
+                parent = torch.where(resample.unsqueeze(1), chosen, identity)
+                centre = centre.gather(1, parent.unsqueeze(-1).expand(-1, -1, 2))
+                heading, turn_rate, speed = heading.gather(1, parent), turn_rate.gather(1, parent), speed.gather(1, parent)
+                log_radius = log_radius.gather(1, parent)
+                log_weight = torch.where(resample.unsqueeze(1), torch.zeros_like(log_weight), log_weight)
+            parents[k] = parent
+            states[k] = torch.cat([centre, log_radius.exp().unsqueeze(-1)], dim=-1)
+        # One particle by its final weight, traced down its ancestry.
+        pick = torch.multinomial(log_weight.exp(), 1, generator=g).squeeze(1)
+        rows = torch.arange(runs)
+        drawn = torch.empty(runs, LAYERS + 1, 3)
+        for k in range(LAYERS, -1, -1):
+            drawn[:, k] = states[k, rows, pick]
+            pick = parents[k, rows, pick]
+        self.corridor = drawn
+        self._policy = None
+
+    def _centre_index(self) -> torch.Tensor:
+        """(runs, layers + 1, 2) the drawn centre as the nearest lateral lattice index; the origin at layer 0."""
+        centre = torch.round(self.corridor[..., :2] / _LATERAL).long()
+        centre[:, 0] = 0
+        return centre
+
+    def _plan(self) -> torch.Tensor:
+        """(runs, layers, 2w+1, 2w+1) the best action from each position of the window around the drawn centre."""
+        if self._policy is not None:
+            return self._policy
+        cfg = self.config
+        w = cfg.window
+        size = 2 * w + 1
+        runs = self.runs
+        centre = self._centre_index()  # (runs, L+1, 2)
+        span = torch.arange(-w, w + 1)
+        # Lattice lateral index of every window cell: (runs, L+1, size, size, 2)
+        cell = torch.stack(torch.meshgrid(span, span, indexing="ij"), dim=-1)
+        cells = centre[:, :, None, None, :] + cell
+        log_hold = self._log_hold(cells)  # (runs, L+1, size, size)
+        value = torch.zeros(runs, size, size)  # at layer L: success, nothing more to survive
+        policy = torch.empty(runs, LAYERS, size, size, dtype=torch.int8)
+        for k in range(LAYERS - 1, -1, -1):
+            # From cell (u, v) of layer k an action lands on lattice centre_k + (u, v) + step, which is
+            # window cell (u, v) + step - (centre_{k+1} - centre_k) of layer k + 1.
+            shift = centre[:, k + 1] - centre[:, k]  # (runs, 2)
+            target = (cell.view(1, 1, size, size, 2) + _ACTION_LATERAL.view(1, 5, 1, 1, 2)
+                      - shift.view(runs, 1, 1, 1, 2))  # (runs, 5, size, size, 2)
+            inside = ((target >= -w) & (target <= w)).all(dim=-1)
+            t = (target + w).clamp(0, size - 1)
+            index = (t[..., 0] * size + t[..., 1]).view(runs, -1)
+            gain = (log_hold[:, k + 1] + value).view(runs, -1).gather(1, index).view(runs, 5, size, size)
+            gain = torch.where(inside, gain, torch.tensor(-1e9))
+            value, best = gain.max(dim=1)
+            policy[:, k] = best.to(torch.int8)
+        self._policy = policy
+        return policy
+
+    def _log_hold(self, cells: torch.Tensor) -> torch.Tensor:
+        """log P(the bond holds) at lattice cells (runs, L+1, size, size, 2): the drawn corridor's, then the evidence's."""
+        cfg = self.config
+        centre, radius = self.corridor[..., :2], self.corridor[..., 2]
+        velocity = torch.cat([centre[:, 1:2] - centre[:, 0:1], centre[:, 1:] - centre[:, :-1]], dim=1)
+        runs, layers, size = cells.shape[0], cells.shape[1], cells.shape[2]
+        points = (cells.float() * _LATERAL).reshape(runs * layers, size * size, 2)
+        d = _tube_distance(points, centre.reshape(runs * layers, 1, 2),
+                           velocity.reshape(runs * layers, 1, 2)).reshape(runs, layers, size, size)
+        p = cfg.model_trust * torch.sigmoid((radius[:, :, None, None] - d) / cfg.edge)
+        # Evidence at each cell: the heaviest recent held and rupture weights recorded there.
+        weight = self.evidence_weight()  # (runs, rows)
+        held_w, rupture_w = _evidence_on_cells(self.trail, self.outcome, weight, cells)
+        p = held_w * cfg.held_trust + (1 - held_w) * p
+        p = rupture_w * (1 - cfg.rupture_trust) + (1 - rupture_w) * p
+        log_p = torch.log(p.clamp(min=1e-6)) - cfg.centre_pull * (d / radius[:, :, None, None]) ** 2
+        return log_p
+
+    # -- batch membership and persistence ----------------------------------------------------------
+
+    def select(self, rows: torch.Tensor) -> None:
+        self.episodes = self.episodes[rows]
+        self.trail, self.outcome, self.recorded = self.trail[rows], self.outcome[rows], self.recorded[rows]
+        self._current = self._current[rows]
+        self.corridor = self.corridor[rows]
+        self._policy = None if self._policy is None else self._policy[rows]
+
+    def subset(self, rows: torch.Tensor) -> "CorridorPlanner":
+        agent = CorridorPlanner.from_state_dict(self.state_dict())
+        agent.select(rows)
+        return agent
+
+    def snapshot(self, row: int) -> list[float]:
+        """Run `row`'s drawn corridor, flat: centre x, y and radius (Å) at each layer."""
+        return self.corridor[row].flatten().tolist()
+
+    def state_dict(self) -> dict[str, Any]:
+        return {
+            "config": asdict(self.config),
+            "episodes": self.episodes.clone(),
+            "trail": self.trail.clone(),
+            "outcome": self.outcome.clone(),
+            "recorded": self.recorded.clone(),
+            "corridor": self.corridor.clone(),
+            "generator": self.generator.get_state(),
+        }
+
+    @classmethod
+    def from_state_dict(cls, state: dict[str, Any]) -> "CorridorPlanner":
+        agent = cls.__new__(cls)
+        agent.config = PlannerConfig(**state["config"])
+        agent.generator = torch.Generator()
+        agent.load_state_dict(state)
+        return agent
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        self.episodes = state["episodes"].clone()
+        self.trail = state["trail"].clone()
+        self.outcome = state["outcome"].clone()
+        self.recorded = state["recorded"].clone()
+        self.corridor = state["corridor"].clone()
+        self.generator.set_state(state["generator"])
+        self._current = torch.full((self.episodes.shape[0],), -1, dtype=torch.long)
+        self._policy = None
+
+
+def _tube_distance(points: torch.Tensor, centre: torch.Tensor, velocity: torch.Tensor) -> torch.Tensor:
+    """Distance (Å) from lateral points (runs, rows, 2) of a layer to each particle's corridor axis there (runs, m, rows).
+
+    The axis passes the centre (runs, m, 2) rising 0.1 Å per layer while it moves by `velocity` (runs, m, 2):
+    an offset along the direction of motion is foreshortened by the axis's tilt, one across it is not.
+    """
+    offset = points.unsqueeze(1) - centre.unsqueeze(2)  # (runs, m, rows, 2)
+    speed = velocity.norm(dim=-1, keepdim=True).clamp(min=1e-9)  # (runs, m, 1)
+    along = (offset * (velocity / speed).unsqueeze(2)).sum(-1)  # (runs, m, rows)
+    across2 = (offset * offset).sum(-1) - along * along
+    tilt2 = 1.0 / (1.0 + (speed / lattice.Z_STEP_ANGSTROM) ** 2)  # cos^2 of the axis's angle from vertical
+    return (across2.clamp(min=0) + along * along * tilt2).sqrt()
+
+
+def _systematic(w: torch.Tensor, g: torch.Generator) -> torch.Tensor:
+    """Systematic resampling of each row of weights (runs, m): m particle indices per run."""
+    runs, m = w.shape
+    cumulative = torch.cumsum(w / w.sum(dim=1, keepdim=True), dim=1)
+    u = (torch.rand(runs, 1, generator=g) + torch.arange(m).unsqueeze(0)) / m
+    return torch.searchsorted(cumulative, u).clamp(max=m - 1)
+
+
+def _evidence_on_cells(trail, outcome, weight, cells):
+    """(held, rupture) weights (runs, L+1, size, size): the heaviest evidence row of each outcome at each cell."""
+    runs, rows = weight.shape
+    layers, size = cells.shape[1], cells.shape[2]
+    held = torch.zeros(runs, layers, size, size)
+    rupture = torch.zeros(runs, layers, size, size)
+    if rows == 0:
+        return held, rupture
+    origin = cells[:, :, 0, 0, :]  # (runs, L+1, 2): the window's first cell
+    rel = trail.long() - origin.unsqueeze(1)  # (runs, rows, L+1, 2)
+    inside = ((rel >= 0) & (rel < size)).all(dim=-1) & (outcome != 0)
+    flat = (rel[..., 0].clamp(0, size - 1) * size + rel[..., 1].clamp(0, size - 1))
+    layer_index = torch.arange(layers).view(1, 1, layers)
+    target = (layer_index * size * size + flat).view(runs, -1)
+    w = weight.unsqueeze(-1).expand(runs, rows, layers)
+    for kind, out in ((HELD, held), (RUPTURED, rupture)):
+        value = torch.where(inside & (outcome == kind), w, torch.tensor(0.0)).reshape(runs, -1)
+        out.view(runs, -1).scatter_reduce_(1, target, value, reduce="amax")
+    return held, rupture

@@ -1,0 +1,100 @@
+"""The corridor planner's settings and its one variant (agent/corridor_planner.py), without torch.
+
+The registry (`kinds.py`), `simulate --help` and the profile's checks read them without loading torch;
+the estimate of a run's memory is here for the same reason.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields, replace
+from typing import Any, Mapping
+
+from drivers.task import SUCCESS_Z_INDEX
+
+LAYERS = SUCCESS_Z_INDEX
+"""Lattice z layers from the origin (layer 0) to the success height (layer LAYERS): every action climbs one."""
+
+VARIANTS = ("plan",)
+"""`simulate --agent plan`: the corridor planner's one variant."""
+
+
+@dataclass(frozen=True)
+class PlannerConfig:
+    """The corridor planner's settings (each a field of the tip's profile, agent_config)."""
+
+    particles: int = 384
+    """Corridors in the belief, per run."""
+    start_speed: float = 0.1
+    """The greatest lateral speed a corridor may leave the bonding point with (Å per 0.1 Å layer)."""
+    speed_noise: float = 0.02
+    """How much a corridor's lateral speed may change per layer (standard deviation, Å per layer)."""
+    heading_noise: float = 0.01
+    """How much its heading may change per layer besides its turn rate (standard deviation, radians)."""
+    turn_rate_spread: float = 0.01
+    """Its turn rate before any evidence (standard deviation, radians per layer): 1 sigma turns its heading by
+    about 60 degrees between z = 3 and 14 Angstrom."""
+    turn_rate_noise: float = 0.001
+    """How much its turn rate may change per layer (standard deviation, radians per layer)."""
+    radius: float = 1.0
+    """A corridor's radius before any evidence (median, Å)."""
+    radius_spread: float = 0.8
+    """The spread of that radius (standard deviation of its logarithm)."""
+    radius_noise: float = 0.04
+    """How much a corridor's radius may change per layer (standard deviation of its logarithm)."""
+    radius_jump: float = 0.05
+    """The chance per layer that a corridor's radius is drawn anew from its prior (a band where it narrows)."""
+    edge: float = 0.12
+    """The width of a corridor's soft edge in the evidence (Å): a held position this far outside costs e^-1."""
+    memory: float = 0.93
+    """The weight of evidence one episode older (1: never forgotten): the apex may have changed since."""
+    inherited_weight: float = 0.3
+    """The weight of a pretrained memory's evidence, which came from another tip."""
+    window: int = 10
+    """The plan covers positions this many lattice steps from the drawn centre in x and in y."""
+    centre_pull: float = 0.05
+    """What the plan pays per layer for a position one radius from the drawn centre (it follows the centre)."""
+    model_trust: float = 0.995
+    """How sure the drawn corridor alone can make the plan that the bond holds, deep inside it."""
+    held_trust: float = 0.9999
+    """How sure a recent held position makes it (above model_trust: what was seen outranks what is believed)."""
+    rupture_trust: float = 0.995
+    """How sure a recent rupture position makes it that the bond breaks there."""
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.particles, int) or not 2 <= self.particles <= 100_000:
+            raise ValueError(f"particles must be a whole number from 2 to 100000, found {self.particles}")
+        if not isinstance(self.window, int) or not 1 <= self.window <= 100:
+            raise ValueError(f"window must be a whole number from 1 to 100, found {self.window}")
+        for name in ("start_speed", "speed_noise", "heading_noise", "turn_rate_spread", "turn_rate_noise", "radius",
+                     "radius_spread", "radius_noise", "edge", "centre_pull"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and 0 < value < 1e3):
+                raise ValueError(f"{name} must be a positive number below 1000, found {value}")
+        for name in ("radius_jump", "memory", "inherited_weight", "model_trust", "held_trust", "rupture_trust"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and 0 < value <= 1):
+                raise ValueError(f"{name} must lie in (0, 1], found {value}")
+
+
+def config_with(options: Mapping[str, Any] | None) -> PlannerConfig:
+    """The default settings with `options` (fields by name) set; a ValueError names one that is not a setting."""
+    if not options:
+        return PlannerConfig()
+    names = {f.name for f in fields(PlannerConfig)}
+    unknown = sorted(set(options) - names)
+    if unknown:
+        raise ValueError(f"{unknown[0]}: not a setting of the corridor planner (its settings are "
+                         f"{', '.join(sorted(names))})")
+    return replace(PlannerConfig(), **options)
+
+
+def bytes_per_run(variant: str, max_episodes: int, options: Mapping[str, Any] | None = None) -> int:
+    """Peak memory of one run (kinds.AgentKind.memory): its evidence, and while it draws and plans, the filter's
+    layers of particles and their distances to the evidence, and the plan's window."""
+    config = config_with(options)
+    layers = LAYERS + 1
+    evidence = max_episodes * layers * (2 * 2 + 1) + max_episodes * 8
+    filtering = layers * config.particles * (3 * 4 + 8) + 4 * config.particles * max_episodes * 4
+    size = 2 * config.window + 1
+    planning = layers * size * size * (4 * 6 + 8 * 2) + 5 * size * size * 8 * 4
+    return evidence + filtering + planning

@@ -1,0 +1,88 @@
+"""lift with the corridor planner: a tip's kind of agent is chosen once, kept, and resumed like the Q-agent's."""
+
+import json
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from nanofab_cli.store import TipStore
+from tests.cli.helpers import nanofab, one_error_line
+
+
+def test_a_new_tip_gets_the_kind_asked_for_and_keeps_it(tmp_path):
+    result = nanofab("lift", "--tip", "C", "--agent-kind", "corridor-planner", "--profiles", str(tmp_path),
+                     "--seed", "2", "--max-episodes", "3")
+    assert result.returncode in (0, 1), result.stderr
+    assert "new memory from the fresh corridor-planner agent" in result.stdout
+    store = TipStore.for_tip(tmp_path, "C")
+    memory = store.load()
+    assert memory.agent_kind == "corridor-planner"
+    assert sorted(p.name for p in store.current_generation().iterdir()) == \
+        ["belief.pt", "episodes.json", "evidence.npz", "meta.yaml"]
+    assert int(memory.agent_state["episodes"][0]) == len(memory.episodes)
+    before = {p.name: p.read_bytes() for p in store.current_generation().iterdir()}
+
+    refused = nanofab("lift", "--tip", "C", "--agent-kind", "q-network", "--profiles", str(tmp_path))
+    one_error_line(refused, "tip C has a memory of the corridor-planner agent, and a tip keeps its kind of agent; "
+                            "pass --agent fresh --replace-memory")
+    assert {p.name: p.read_bytes() for p in store.current_generation().iterdir()} == before
+
+    # Without --agent-kind the tip goes on with its own kind.
+    again = nanofab("lift", "--tip", "C", "--profiles", str(tmp_path), "--seed", "2", "--max-episodes", "5")
+    assert again.returncode in (0, 1), again.stderr
+    assert store.load().agent_kind == "corridor-planner"
+
+    replaced = nanofab("lift", "--tip", "C", "--agent", "fresh", "--replace-memory", "--agent-kind", "q-network",
+                       "--profiles", str(tmp_path), "--max-episodes", "1")
+    assert replaced.returncode in (0, 1), replaced.stderr
+    assert "memory replaced by the fresh q-network agent (the episode log is kept, without the corridor-planner" \
+           in replaced.stdout
+    replaced_memory = store.load()
+    assert replaced_memory.agent_kind == "q-network" and len(replaced_memory.episodes) >= 5
+
+
+def test_a_pretrained_planner_that_is_not_shipped_is_one_line(tmp_path):
+    result = nanofab("lift", "--tip", "P", "--agent", "pretrained", "--agent-kind", "corridor-planner",
+                     "--profiles", str(tmp_path))
+    one_error_line(result, "no pretrained corridor-planner agent found there")
+    assert not (tmp_path / "tips" / "P" / "CURRENT").exists()
+
+
+def test_killed_mid_episode_the_planners_evidence_is_intact_and_the_lift_resumes(tmp_path):
+    log = tmp_path / "steps.jsonl"
+    command = [sys.executable, "-m", "nanofab_cli", "lift", "--tip", "K", "--agent-kind", "corridor-planner",
+               "--profiles", str(tmp_path), "--seed", "4", "--turn", "150", "--log", str(log)]
+    process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, stdin=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline:
+            if log.exists():
+                lines = log.read_text().splitlines()
+                episodes = [json.loads(line)["episode"] for line in lines[:-1]]
+                if episodes and max(episodes) >= 3 and json.loads(lines[-2])["state"] == "continue":
+                    break
+            time.sleep(0.05)
+        else:
+            pytest.fail("the lift did not get to episode 3")
+        process.send_signal(signal.SIGKILL)
+        process.wait(timeout=10)
+    finally:
+        if process.poll() is None:
+            process.kill()
+    store = TipStore.for_tip(tmp_path, "K")
+    saved = store.load()
+    done = len(saved.episodes)
+    assert done >= 2
+    state = saved.agent_state
+    assert int(state["episodes"][0]) == done
+    # one evidence row per saved episode, each as long as its episode
+    assert (state["outcome"][0] != 0).sum(dim=1).tolist() == [e["steps"] for e in saved.episodes]
+    result = nanofab("lift", "--tip", "K", "--profiles", str(tmp_path), "--seed", "4", "--turn", "150",
+                     "--max-episodes", str(done + 2))
+    assert f"resuming experiment 1 at episode {done + 1}" in result.stdout, result.stdout
+    after = store.load()
+    assert after.episodes[:done] == saved.episodes
+    assert (after.agent_state["outcome"][0] != 0).sum(dim=1).tolist() == [e["steps"] for e in after.episodes]
