@@ -107,7 +107,7 @@ CORRIDOR_PLANNER = AgentKind(
     variants=CORRIDOR_PLANNER_VARIANTS,
     agent_class="nanofab_cli.agent.corridor_planner:CorridorPlanner",
     profile_arrays="nanofab_cli.agent.corridor_profile:ARRAYS",
-    figure=None,
+    figure="hold_probability",
     memory="nanofab_cli.agent.planner_config:bytes_per_run",
 )
 

@@ -16,6 +16,7 @@ FIGURE_NAMES = {
     "episodes": "fig2d_episodes.png",
     "rupture_probability": "rupture_probability.png",
     "value_function": "value_function.png",
+    "hold_probability": "hold_probability.png",
     "crossing_density": "crossing_density_z2.png",
     "early_ruptures": "early_ruptures.png",
     "corridor": "corridor.png",
@@ -30,7 +31,16 @@ def _value_function(showcase: ShowcaseSnapshots):
     return maps.value_figure(value_plane(showcase))
 
 
-SNAPSHOT_FIGURES: dict[str, Callable[[ShowcaseSnapshots], Any]] = {"value_function": _value_function}
+def _hold_probability(showcase: ShowcaseSnapshots):
+    """The corridor planner's belief: the chance the bond holds in the corridor it drew, on the same plane."""
+    from nanofab_cli.report import maps
+    from nanofab_cli.report.belief import hold_plane
+
+    return maps.value_figure(hold_plane(showcase))
+
+
+SNAPSHOT_FIGURES: dict[str, Callable[[ShowcaseSnapshots], Any]] = {"value_function": _value_function,
+                                                                   "hold_probability": _hold_probability}
 """The figures of an agent's snapshots, by the name its kind gives (kinds.AgentKind.figure; a FIGURE_NAMES key)."""
 
 

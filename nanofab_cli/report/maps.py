@@ -50,7 +50,8 @@ def _grid(panels: int) -> tuple[int, int]:
 
 
 def value_figure(plane: ValuePlane) -> Figure:
-    """Fig. 2C: V after each snapshot episode on the trajectory's vertical plane, that episode's path and rupture."""
+    """Fig. 2C: V after each snapshot episode on the trajectory's vertical plane, that episode's path and rupture
+    (or another quantity of an agent's snapshots on the same plane: the corridor planner's bond-holding probability)."""
     rows, columns = _grid(len(plane.episodes))
     w, h = VALUE_PANEL_IN
     fig = Figure(figsize=(w * columns + 1.0, h * rows + 0.8), dpi=DPI, layout="constrained")
@@ -83,12 +84,12 @@ def value_figure(plane: ValuePlane) -> Figure:
         if k // columns == rows - 1 or k + columns >= len(plane.episodes):
             ax.set_xlabel(f"D along {_direction_label(plane.direction_xy)} (Å)")
             ax.xaxis.set_tick_params(labelbottom=True)
-    fig.colorbar(image, ax=axes, label="state value V", shrink=0.85)
+    fig.colorbar(image, ax=axes, label=plane.quantity, shrink=0.85)
     handles = [Line2D([], [], color="black", linewidth=1.3, label="trajectory of that episode"),
                Line2D([], [], color="black", marker="x", linestyle="", markersize=8, markeredgewidth=2, label="rupture")]
     fig.legend(handles=handles, loc="outside lower center", ncol=2, frameon=False, fontsize=9)
-    fig.suptitle(f"Value function V on the plane {_plane_name(plane.direction_xy)} after the episode shown\n"
-                 f"({plane.group}, {plane.experiment}; Fig. 2C)", fontsize=11)
+    fig.suptitle(f"{plane.title} on the plane {_plane_name(plane.direction_xy)} after the episode shown\n"
+                 f"({plane.group}, {plane.experiment}; {plane.reference})", fontsize=11)
     return fig
 
 

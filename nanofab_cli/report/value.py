@@ -32,6 +32,10 @@ class ValuePlane(NamedTuple):
     values: np.ndarray  # (snapshots, nz, nd)
     trajectories: list[np.ndarray | None]  # (points, 2): D, z
     ruptures: list[tuple[float, float] | None]  # D, z
+    quantity: str = "state value V"
+    """What `values` are, for the colour bar; the figure's title names it too."""
+    title: str = "Value function V"
+    reference: str = "Fig. 2C"
 
 
 def project(points: np.ndarray, direction_xy: tuple[float, float]) -> np.ndarray:
@@ -72,8 +76,14 @@ def state_values(params: np.ndarray, positions_angstrom: np.ndarray) -> np.ndarr
 
 def value_plane(showcase: ShowcaseSnapshots, step: float = GRID_STEP_ANGSTROM) -> ValuePlane:
     """V of every snapshot of the showcase on the vertical plane along its direction."""
+    return snapshot_plane(showcase, state_values, step)
+
+
+def snapshot_plane(showcase: ShowcaseSnapshots, evaluate, step: float = GRID_STEP_ANGSTROM, **words: str) -> ValuePlane:
+    """`evaluate(snapshots' params, (N, 3) positions) -> (snapshots, N)` on the showcase's vertical plane; `words`
+    name the quantity (ValuePlane's quantity, title, reference)."""
     if not showcase.snapshots:
-        raise ReportError(f"{showcase.group}: no value-function snapshots to draw")
+        raise ReportError(f"{showcase.group}: no snapshots of its agent to draw")
     u = showcase.direction_xy
     projected = [None if s.trajectory is None else project(s.trajectory, u) for s in showcase.snapshots]
     (d0, d1), (z0, z1) = _extent([p for p in projected if p is not None])
@@ -82,7 +92,7 @@ def value_plane(showcase: ShowcaseSnapshots, step: float = GRID_STEP_ANGSTROM) -
     z = np.arange(round(z0 / step), round(z1 / step) + 1) * step
     dd, zz = np.meshgrid(d, z)
     positions = np.stack([dd.ravel() * u[0], dd.ravel() * u[1], zz.ravel()], axis=1)
-    values = state_values(np.array([s.params for s in showcase.snapshots]), positions).reshape(-1, len(z), len(d))
+    values = evaluate(np.array([s.params for s in showcase.snapshots]), positions).reshape(-1, len(z), len(d))
     ruptures = [None if s.rupture is None else tuple(project(np.array(s.rupture), u)[0]) for s in showcase.snapshots]
     return ValuePlane(showcase.group, showcase.experiment, u, d, z, [s.episode for s in showcase.snapshots],
-                      values, projected, ruptures)
+                      values, projected, ruptures, **words)
