@@ -151,6 +151,7 @@ class CorridorPlanner:
     def train(self) -> int:
         """Draw a corridor from the belief given all the evidence; the next act plans along it. Returns 0 steps."""
         self._draw()
+        self._plan()
         return 0
 
     def evidence_weight(self) -> torch.Tensor:
