@@ -1,6 +1,9 @@
+import json
 import os
+import signal
 import subprocess
 import sys
+import time
 
 
 def nanofab(*args, cwd=None, env=None, timeout=300):
@@ -33,3 +36,24 @@ def run_in_process(capsys, *argv):
         code = exc.code
     out, err = capsys.readouterr()
     return code, out, err
+
+
+def kill_mid_episode(command, log, episode, timeout=120):
+    """Start a `lift` (command, logging steps to `log`), and SIGKILL it in the middle of episode `episode` or later."""
+    process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, stdin=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if log.exists():
+                lines = log.read_text().splitlines()
+                episodes = [json.loads(line)["episode"] for line in lines[:-1]]
+                if episodes and max(episodes) >= episode and json.loads(lines[-2])["state"] == "continue":
+                    break
+            time.sleep(0.05)
+        else:
+            raise AssertionError(f"the lift did not get to episode {episode}")
+        process.send_signal(signal.SIGKILL)
+        process.wait(timeout=10)
+    finally:
+        if process.poll() is None:
+            process.kill()

@@ -9,7 +9,7 @@ import time
 import pytest
 
 from nanofab_cli.store import TipStore, load_pretrained
-from tests.cli.helpers import nanofab, one_error_line
+from tests.cli.helpers import kill_mid_episode, nanofab, one_error_line
 
 
 def test_a_seeded_lift_succeeds_through_the_cli_and_says_it_is_simulated(tmp_path):
@@ -31,23 +31,7 @@ def test_killed_mid_episode_the_profile_is_intact_and_the_lift_resumes(tmp_path)
     log = tmp_path / "steps.jsonl"
     command = [sys.executable, "-m", "nanofab_cli", "lift", "--tip", "K", "--agent", "fresh", "--profiles",
                str(tmp_path), "--seed", "1", "--log", str(log)]
-    process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, stdin=subprocess.DEVNULL)
-    try:
-        deadline = time.monotonic() + 120
-        while time.monotonic() < deadline:
-            if log.exists():
-                lines = log.read_text().splitlines()
-                episodes = [json.loads(line)["episode"] for line in lines[:-1]]
-                if episodes and max(episodes) >= 4 and json.loads(lines[-2])["state"] == "continue":
-                    break
-            time.sleep(0.05)
-        else:
-            pytest.fail("the lift did not get to episode 4")
-        process.send_signal(signal.SIGKILL)
-        process.wait(timeout=10)
-    finally:
-        if process.poll() is None:
-            process.kill()
+    kill_mid_episode(command, log, 4)
     store = TipStore.for_tip(tmp_path, "K")
     saved = store.load()  # intact
     done = len(saved.episodes)

@@ -1,15 +1,9 @@
 """lift with the corridor planner: a tip's kind of agent is chosen once, kept, and resumed like the Q-agent's."""
 
-import json
-import signal
-import subprocess
 import sys
-import time
-
-import pytest
 
 from nanofab_cli.store import TipStore
-from tests.cli.helpers import nanofab, one_error_line
+from tests.cli.helpers import kill_mid_episode, nanofab, one_error_line
 
 
 def test_a_new_tip_gets_the_kind_asked_for_and_keeps_it(tmp_path):
@@ -55,23 +49,7 @@ def test_killed_mid_episode_the_planners_evidence_is_intact_and_the_lift_resumes
     log = tmp_path / "steps.jsonl"
     command = [sys.executable, "-m", "nanofab_cli", "lift", "--tip", "K", "--agent-kind", "corridor-planner",
                "--profiles", str(tmp_path), "--seed", "4", "--turn", "150", "--log", str(log)]
-    process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, stdin=subprocess.DEVNULL)
-    try:
-        deadline = time.monotonic() + 120
-        while time.monotonic() < deadline:
-            if log.exists():
-                lines = log.read_text().splitlines()
-                episodes = [json.loads(line)["episode"] for line in lines[:-1]]
-                if episodes and max(episodes) >= 3 and json.loads(lines[-2])["state"] == "continue":
-                    break
-            time.sleep(0.05)
-        else:
-            pytest.fail("the lift did not get to episode 3")
-        process.send_signal(signal.SIGKILL)
-        process.wait(timeout=10)
-    finally:
-        if process.poll() is None:
-            process.kill()
+    kill_mid_episode(command, log, 3)
     store = TipStore.for_tip(tmp_path, "K")
     saved = store.load()
     done = len(saved.episodes)
