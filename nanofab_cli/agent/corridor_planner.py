@@ -9,9 +9,10 @@ nothing learned by gradient:
    of a centre c(z), and the centre rises from the bonding point and turns smoothly (paper Fig. 2A: a
    tube around a reference trajectory). A population of such corridors (particles) is filtered layer by
    layer up the lattice (each z layer is 0.1 Å higher, every action climbs one): each particle's centre
-   moves with a lateral velocity that wanders, its radius wanders, and at each layer it is weighted by
-   how well it explains the evidence there (each held position inside, each rupture outside, through a
-   soft edge of width `edge`). Evidence counts less the older it is (`memory` per episode), because the
+   moves with a heading, a turn rate and a lateral speed that wander, its radius wanders and now and then
+   is drawn anew (a band where the corridor narrows), and at each layer it is weighted by how well it
+   explains the evidence there (each held position inside, each rupture outside, through a soft edge of
+   width `edge`; distances are measured across the corridor's tilted axis, `_tube_distance`). Evidence counts less the older it is (`memory` per episode), because the
    apex can change; what a pretrained memory knew of another tip counts `inherited_weight` as much.
 2. **Exploration by sampling** (Thompson sampling). Before each episode one corridor is drawn from the
    belief by tracing one particle's ancestry down the layers. Where the evidence is thick the draws

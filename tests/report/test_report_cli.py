@@ -104,12 +104,13 @@ def test_json_holds_the_statistics_of_every_variant(results_file, capsys):
     assert document["figures"] == []
 
 
-def test_out_writes_the_five_figures_and_prints_their_paths(results_file, tmp_path, capsys):
+def test_out_writes_the_figures_and_prints_their_paths(results_file, tmp_path, capsys):
     out_dir = tmp_path / "figs" / "new"
     code, out, err = run_in_process(capsys, "report", str(results_file), "--out", str(out_dir))
     assert code == 0, err
     names = sorted(p.name for p in out_dir.iterdir())
-    assert names == sorted(build.FIGURE_NAMES.values())
+    # every figure but the corridor planner's: the file's agents are Q-agents, whose snapshots Fig. 2C draws
+    assert names == sorted(v for k, v in build.FIGURE_NAMES.items() if k != "hold_probability")
     for name in names:
         assert str(out_dir / name) in out
         image = imread(out_dir / name)
@@ -221,7 +222,7 @@ def test_a_kind_without_a_figure_gives_a_note_and_the_other_figures(tmp_path, ca
     code, out, err = run_in_process(capsys, "report", str(results), "--out", str(tmp_path / "figs"))
     assert code == 0, err
     names = sorted(p.name for p in (tmp_path / "figs").iterdir())
-    assert names == sorted(v for k, v in build.FIGURE_NAMES.items() if k != "value_function")
+    assert names == sorted(v for k, v in build.FIGURE_NAMES.items() if k not in build.SNAPSHOT_FIGURES)
     assert "plan: the snapshots of its agent are not drawn: 'planner' is not a kind of agent this nanofab knows" \
         in " ".join(out.split())
     code, out, err = run_in_process(capsys, "report", str(results), "--out", str(tmp_path / "figs"), "--format", "json")
