@@ -36,14 +36,11 @@ from typing import Any, Mapping
 import torch
 
 from nanofab_cli.agent import lattice
-from nanofab_cli.agent.planner_config import LAYERS, VARIANTS, PlannerConfig, config_with
+from nanofab_cli.agent.planner_config import (EMPTY, HELD, INHERITED, LAYERS, RUPTURED, VARIANTS, PlannerConfig,
+                                              config_with)
 
 _LATERAL = torch.tensor(lattice.LATERAL_STEP_ANGSTROM)
 _ACTION_LATERAL = lattice.ACTION_STEPS[:, :2]  # (5, 2) lateral lattice step of each action
-
-
-HELD, RUPTURED = 1, -1
-"""An episode's outcome at a layer (0: it did not reach that layer)."""
 
 
 class CorridorPlanner:
@@ -59,13 +56,15 @@ class CorridorPlanner:
         self.trail = torch.zeros(runs, 0, LAYERS + 1, 2, dtype=torch.int16)
         self.outcome = torch.zeros(runs, 0, LAYERS + 1, dtype=torch.int8)
         self.recorded = torch.zeros(runs, 0, dtype=torch.long)
-        """The episode (of the run's own count) each evidence row belongs to; -1: inherited from another tip."""
+        """The episode (of the run's own count) each evidence row belongs to; INHERITED: from another tip, EMPTY: none."""
         self._current = torch.full((runs,), -1, dtype=torch.long)
         """The evidence row of each run's episode in progress (-1: none yet)."""
         self.corridor = torch.zeros(runs, LAYERS + 1, 3)
         """The drawn corridor: centre x, y (Å) and radius (Å) at each layer."""
         self.corridor[..., 2] = config.radius
         self._policy: torch.Tensor | None = None
+        self._centre: torch.Tensor | None = None
+        """(runs, layers + 1, 2) the lateral lattice index of the plan's window centre at each layer (with _policy)."""
         self._draw()
 
     @classmethod
@@ -89,7 +88,7 @@ class CorridorPlanner:
         runs = self.runs
         rows = torch.arange(runs)
         layer = position_index[:, 2].clamp(0, LAYERS - 1)
-        centre = self._centre_index()[rows, layer]  # (runs, 2)
+        centre = self._centre[rows, layer]  # (runs, 2): the plan's window centres
         offset = position_index[:, :2] - centre
         w = self.config.window
         inside = (offset.abs() <= w).all(dim=1)
@@ -119,15 +118,15 @@ class CorridorPlanner:
 
     def _open_rows(self, new: torch.Tensor) -> None:
         """A fresh evidence row for each run in `new` (its first step of an episode)."""
-        free = (self.recorded == -2)  # rows left empty by other runs' longer histories
+        free = (self.recorded == EMPTY)  # rows left empty by other runs' longer histories
         has_free = free.any(dim=1)
         need_column = bool((new & ~has_free).any())
         if need_column:
             runs = self.runs
             self.trail = torch.cat([self.trail, torch.zeros(runs, 1, LAYERS + 1, 2, dtype=torch.int16)], dim=1)
             self.outcome = torch.cat([self.outcome, torch.zeros(runs, 1, LAYERS + 1, dtype=torch.int8)], dim=1)
-            self.recorded = torch.cat([self.recorded, torch.full((runs, 1), -2, dtype=torch.long)], dim=1)
-            free = self.recorded == -2
+            self.recorded = torch.cat([self.recorded, torch.full((runs, 1), EMPTY, dtype=torch.long)], dim=1)
+            free = self.recorded == EMPTY
         rows = new.nonzero().squeeze(1)
         column = free[rows].to(torch.int8).argmax(dim=1)
         self.recorded[rows, column] = self.episodes[rows]
@@ -140,7 +139,7 @@ class CorridorPlanner:
 
     def mark_inherited(self) -> None:
         """Everything recorded so far came from another tip: it is kept, with inherited_weight."""
-        self.recorded = torch.where(self.recorded >= 0, torch.full_like(self.recorded, -1), self.recorded)
+        self.recorded = torch.where(self.recorded >= 0, torch.full_like(self.recorded, INHERITED), self.recorded)
         self.episodes.zero_()
 
     def reseed(self, seed: int) -> None:
@@ -160,8 +159,8 @@ class CorridorPlanner:
         cfg = self.config
         age = (self.episodes.unsqueeze(1) - 1 - self.recorded).clamp(min=0).double()
         weight = torch.pow(torch.tensor(cfg.memory, dtype=torch.float64), age).float()
-        weight = torch.where(self.recorded == -1, torch.tensor(cfg.inherited_weight), weight)
-        return torch.where(self.recorded == -2, torch.tensor(0.0), weight)
+        weight = torch.where(self.recorded == INHERITED, torch.tensor(cfg.inherited_weight), weight)
+        return torch.where(self.recorded == EMPTY, torch.tensor(0.0), weight)
 
     def _draw(self) -> None:
         """Filter the particles up the layers against the evidence and trace one particle's ancestry per run."""
@@ -242,6 +241,7 @@ class CorridorPlanner:
         size = 2 * w + 1
         runs = self.runs
         centre = self._centre_index()  # (runs, L+1, 2)
+        self._centre = centre
         span = torch.arange(-w, w + 1)
         # Lattice lateral index of every window cell: (runs, L+1, size, size, 2)
         cell = torch.stack(torch.meshgrid(span, span, indexing="ij"), dim=-1)
@@ -291,6 +291,7 @@ class CorridorPlanner:
         self._current = self._current[rows]
         self.corridor = self.corridor[rows]
         self._policy = None if self._policy is None else self._policy[rows]
+        self._centre = None if self._policy is None else self._centre[rows]
 
     def subset(self, rows: torch.Tensor) -> "CorridorPlanner":
         agent = CorridorPlanner.from_state_dict(self.state_dict())
@@ -329,6 +330,7 @@ class CorridorPlanner:
         self.generator.set_state(state["generator"])
         self._current = torch.full((self.episodes.shape[0],), -1, dtype=torch.long)
         self._policy = None
+        self._centre = None
 
 
 def _tube_distance(points: torch.Tensor, centre: torch.Tensor, velocity: torch.Tensor) -> torch.Tensor:

@@ -22,7 +22,7 @@ import torch
 
 from nanofab_cli.agent import lattice
 from nanofab_cli.agent.interface import ArrayFile
-from nanofab_cli.agent.planner_config import LAYERS, PlannerConfig
+from nanofab_cli.agent.planner_config import EMPTY, HELD, LAYERS, RUPTURED, UNSEEN, PlannerConfig
 from nanofab_cli.field_checks import SchemaError, found, is_number, mapping
 
 EVIDENCE = ArrayFile(
@@ -32,9 +32,6 @@ EVIDENCE = ArrayFile(
 )
 BELIEF = ArrayFile("belief.pt")
 
-HELD, RUPTURED, UNSEEN = 1, -1, 0
-INHERITED, EMPTY = -1, -2
-"""`recorded` of a row from another tip, and of a row left empty (a run of the batch with fewer episodes)."""
 
 
 def rupture_positions(evidence: dict[str, np.ndarray]) -> np.ndarray:

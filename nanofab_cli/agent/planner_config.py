@@ -17,6 +17,11 @@ LAYERS = SUCCESS_Z_INDEX
 VARIANTS = ("plan",)
 """`simulate --agent plan`: the corridor planner's one variant."""
 
+HELD, RUPTURED, UNSEEN = 1, -1, 0
+"""An evidence row's outcome at a layer: the bond held there, broke there, or the episode did not reach it."""
+INHERITED, EMPTY = -1, -2
+"""`recorded` of a row from another tip, and of a row left empty (a run of the batch with fewer episodes)."""
+
 
 @dataclass(frozen=True)
 class PlannerConfig:
