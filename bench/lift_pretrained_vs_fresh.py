@@ -1,7 +1,7 @@
 """P-agents against R-agents on the simulated microscope by tip class (paper Fig. 3A), through the lift engine.
 
     .venv/bin/python bench/lift_pretrained_vs_fresh.py [--per-class 20] [--workers 2] [--classes turned,bent]
-                                                       [--out results.json]
+                                                       [--agent-kind corridor-planner] [--out results.json]
 
 For each tip class (`drivers/simulated/tip_classes.py`: turned, mirrored, bent, steep, shallow, weak,
 strong, and plain, the built-in tip itself) it draws `--per-class` tips from the class's family, tip i with
@@ -11,7 +11,9 @@ weights (R, `--agent fresh`), with the same agent seed (i) and microscope seed (
 experiment lifts one molecule, up to 150 episodes. Two experiments run at a time (`--workers`, one process
 and one torch thread each). It prints a line per experiment, then per class and agent: successes, mean n
 (a failure counts as 150) and median n [Q1-Q3] of the successes; `--out` also writes every experiment
-(its class, agent, tip and n) as JSON. `--per-class 3` is a smoke test of a few minutes.
+(its class, agent, tip and n) as JSON. `--per-class 3` is a smoke test of a few minutes. `--agent-kind` picks
+the kind of agent (`lift --agent-kind`; the paper's Q-agent by default): its shipped pretrained agent is the P,
+a fresh one of that kind the R ($NANOFAB_PRETRAINED points the P elsewhere, as for `lift`).
 """
 
 from __future__ import annotations
@@ -43,9 +45,9 @@ def draw(job: tuple[str, int]) -> tuple[str, int, object, dict]:
     return name, i, drawn.tip, drawn.record()
 
 
-def one_experiment(job: tuple[str, int, object, str]) -> tuple[str, int, str, int | None, float]:
-    """One experiment with one tip and one agent: (class, i, agent, n or None, seconds)."""
-    name, i, tip, origin = job
+def one_experiment(job: tuple[str, int, object, str, str | None]) -> tuple[str, int, str, int | None, float]:
+    """One experiment with one tip and one agent of a kind: (class, i, agent, n or None, seconds)."""
+    name, i, tip, origin, kind = job
     import torch
 
     from drivers.factory import SimulatedStation, open_microscope
@@ -58,7 +60,7 @@ def one_experiment(job: tuple[str, int, object, str]) -> tuple[str, int, str, in
     started = time.perf_counter()
     with tempfile.TemporaryDirectory() as root:
         store = TipStore.for_tip(Path(root), "bench")
-        memory = starting_memory("bench", origin, i)
+        memory = starting_memory("bench", origin, i, kind)
         new_experiment(memory)
         with open_microscope(SimulatedStation(tip=tip, seed=1000 + i)) as microscope:
             engine = LiftEngine(microscope, store, memory, Calibration(), operator=None, interrupts=Interrupts())
@@ -85,12 +87,20 @@ def _classes(text: str) -> list[str]:
     return names
 
 
+def _kind_names() -> list[str]:
+    from nanofab_cli.agent import kinds
+
+    return list(kinds.KINDS)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--per-class", type=int, default=20, help="experiments per class and agent (default 20)")
     parser.add_argument("--workers", type=int, default=2, help="experiments at a time, one process each (default 2)")
     parser.add_argument("--classes", type=_classes, default=list(tip_classes.CLASS_NAMES),
                         help=f"comma-separated tip classes (default all: {','.join(tip_classes.CLASS_NAMES)})")
+    parser.add_argument("--agent-kind", choices=_kind_names(), default=None,
+                        help="the kind of agent, as lift --agent-kind (default: the paper's Q-agent)")
     parser.add_argument("--out", type=Path, help="also write every experiment as JSON to this file")
     args = parser.parse_args()
     if args.per_class < 1 or args.workers < 1:
@@ -101,7 +111,7 @@ def main() -> None:
         tips = {(name, i): (tip, record) for name, i, tip, record in
                 pool.imap(draw, [(name, i) for name in args.classes for i in range(args.per_class)])}
         print(f"{len(tips)} tips drawn (seed {TIP_SEED}) in {time.perf_counter() - started:.0f} s", flush=True)
-        jobs = [(name, i, tips[(name, i)][0], origin) for name, i in tips for origin in AGENTS]
+        jobs = [(name, i, tips[(name, i)][0], origin, args.agent_kind) for name, i in tips for origin in AGENTS]
         ns: dict[tuple[str, int, str], int | None] = {}
         for name, i, origin, n, seconds in pool.imap_unordered(one_experiment, jobs):
             ns[(name, i, origin)] = n
@@ -124,6 +134,7 @@ def main() -> None:
         experiments = [{"tip_class": name, "tip": i, "agent": origin, "n": ns[(name, i, origin)],
                         "factors": tips[(name, i)][1]} for name, i in tips for origin in AGENTS]
         args.out.write_text(json.dumps({"tip_seed": TIP_SEED, "per_class": args.per_class, "wall_time_s": wall,
+                                        "agent_kind": args.agent_kind,
                                         "thresholds": tip_classes.describe_thresholds(), "rows": rows,
                                         "experiments": experiments}, indent=1))
         print(f"written to {args.out}")
