@@ -13,7 +13,8 @@ nothing learned by gradient:
    is drawn anew (a band where the corridor narrows), and at each layer it is weighted by how well it
    explains the evidence there (each held position inside, each rupture outside, through a soft edge of
    width `edge`; distances are measured across the corridor's tilted axis, `_tube_distance`). Evidence counts less the older it is (`memory` per episode), because the
-   apex can change; what a pretrained memory knew of another tip counts `inherited_weight` as much.
+   apex can change; what a pretrained memory knew of another tip counts `inherited_weight` as much at first,
+   and fades with this tip's episodes.
 2. **Exploration by sampling** (Thompson sampling). Before each episode one corridor is drawn from the
    belief by tracing one particle's ancestry down the layers. Where the evidence is thick the draws
    agree; above it, where no episode has been, they differ, so the agent tries a new continuation in
@@ -155,11 +156,17 @@ class CorridorPlanner:
         return 0
 
     def evidence_weight(self) -> torch.Tensor:
-        """(runs, rows) the weight of each evidence row: memory^age, inherited_weight for another tip's; 0 empty."""
+        """(runs, rows) the weight of each evidence row: memory^age; 0 for an empty row.
+
+        Another tip's rows (a pretrained memory) weigh inherited_weight at first and fade by memory with each
+        episode of this tip: what the other tip showed counts less the more this one has shown, as an old
+        episode of this tip's does."""
         cfg = self.config
+        memory = torch.tensor(cfg.memory, dtype=torch.float64)
         age = (self.episodes.unsqueeze(1) - 1 - self.recorded).clamp(min=0).double()
-        weight = torch.pow(torch.tensor(cfg.memory, dtype=torch.float64), age).float()
-        weight = torch.where(self.recorded == INHERITED, torch.tensor(cfg.inherited_weight), weight)
+        weight = torch.pow(memory, age).float()
+        inherited = cfg.inherited_weight * torch.pow(memory, self.episodes.double()).float().unsqueeze(1)
+        weight = torch.where(self.recorded == INHERITED, inherited.expand_as(weight), weight)
         return torch.where(self.recorded == EMPTY, torch.tensor(0.0), weight)
 
     def _draw(self) -> None:

@@ -53,7 +53,8 @@ class PlannerConfig:
     memory: float = 0.93
     """The weight of evidence one episode older (1: never forgotten): the apex may have changed since."""
     inherited_weight: float = 0.3
-    """The weight of a pretrained memory's evidence, which came from another tip."""
+    """The weight of a pretrained memory's evidence, which came from another tip, when it is handed over; it
+    fades by `memory` with each episode of the new tip."""
     window: int = 10
     """The plan covers positions this many lattice steps from the drawn centre in x and in y."""
     centre_pull: float = 0.05

@@ -40,11 +40,13 @@ def test_every_step_of_an_episode_is_kept_as_evidence_where_it_was():
     assert agent.recorded.tolist() == [[0], [0]]
 
 
-def test_older_evidence_weighs_less_and_another_tips_evidence_less_still():
-    agent = small(runs=1, memory=0.5, inherited_weight=0.2)
-    agent.recorded = torch.tensor([[-1, 0, 1, 2, -2]])
-    agent.episodes = torch.tensor([3])
-    assert agent.evidence_weight().tolist() == [[pytest.approx(0.2), 0.25, 0.5, 1.0, 0.0]]
+def test_older_evidence_weighs_less_and_another_tips_evidence_fades_with_this_tips_episodes():
+    agent = small(runs=2, memory=0.5, inherited_weight=0.2)
+    agent.recorded = torch.tensor([[-1, 0, 1, 2, -2], [-1, -1, -2, -2, -2]])
+    # Run 0 has lifted 3 episodes with this tip; run 1 was just handed another tip's memory.
+    agent.episodes = torch.tensor([3, 0])
+    assert agent.evidence_weight().tolist() == [[pytest.approx(0.2 * 0.5**3), 0.25, 0.5, 1.0, 0.0],
+                                                [pytest.approx(0.2), pytest.approx(0.2), 0.0, 0.0, 0.0]]
 
 
 def test_a_pretrained_memory_becomes_inherited_evidence_and_the_count_restarts():
