@@ -362,7 +362,7 @@ def test_ctrl_c_while_the_population_is_drawn_is_one_line_and_writes_nothing(tmp
                                 "--tips", "population", "--out", str(out)],
                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 60
-    while "drawing the tips" not in (line := process.stdout.readline()) and time.monotonic() < deadline:
+    while "drawing the tips" not in process.stdout.readline() and time.monotonic() < deadline:
         pass
     time.sleep(1.0)
     process.send_signal(signal.SIGINT)
