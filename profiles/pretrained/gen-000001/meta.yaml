@@ -22,10 +22,10 @@ agent_config:
 experiments:
 - number: 0
   state: success
-  n: 12
+  n: 19
   started: null
   ended: null
-  source: nanofab simulate, run 1
+  source: nanofab simulate, run 3
   settings:
     runs: 4
     agent: both
@@ -45,4 +45,4 @@ experiments:
     drift: 0.0
     pretrain_tips: null
   confirmation: null
-episodes_in_memory: 12
+episodes_in_memory: 19
