@@ -33,7 +33,6 @@ EVIDENCE = ArrayFile(
 BELIEF = ArrayFile("belief.pt")
 
 
-
 def rupture_positions(evidence: dict[str, np.ndarray]) -> np.ndarray:
     """This tip's rupture positions (Å) of run 0, for a reader of the profile (inherited rows left out)."""
     trail, outcome, recorded = evidence["trail"], evidence["outcome"], evidence["recorded"]
