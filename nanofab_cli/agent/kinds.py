@@ -69,8 +69,9 @@ class AgentKind:
         return self.agent_type().create(variant or self.default_variant, runs, seed=seed, options=options)
 
     def options_of(self, settings: Mapping[str, Any]) -> dict[str, Any]:
-        """Of a simulation's settings, those that are options of this kind."""
-        return {name: value for name, value in settings.items() if name in self.settings}
+        """Of a simulation's settings, those that are options of this kind and given (a None is not given:
+        each variant then keeps its own default)."""
+        return {name: value for name, value in settings.items() if name in self.settings and value is not None}
 
     def bytes_per_run(self, variant: str, max_episodes: int, options: Mapping[str, Any] | None = None) -> int:
         """One run's peak memory in a simulation of `max_episodes` episodes (imported now: it may load torch)."""

@@ -66,8 +66,9 @@ class SimulateSettings:
     max_episodes: int = 150
     seed: int = 0
     shards: int = RUN_SHARDS
-    bounded_target: bool = True
-    """False: the agents train on the paper's Expected-SARSA target, unclipped (see AgentConfig)."""
+    bounded_target: bool | None = None
+    """False: the Q-agents train on the paper's Expected-SARSA target, unclipped; True: clipped (see
+    AgentConfig); None, unless a user gives one: each variant's own default (`config.variant_config`)."""
     turn_degrees: float = 0.0
     """The single tip's trajectory turned about z (`SimulatedTip.turn_degrees`); so are the next three."""
     mirror: bool = False

@@ -35,7 +35,8 @@ class Plan:
     variants: tuple[str, ...]
     max_episodes: int
     shards: int
-    bounded_target: bool = True
+    bounded_target: bool | None = None
+    """As the simulation's setting: None is each variant's own default."""
     cores: int = os.cpu_count() or 1
 
     def peak_bytes(self) -> int:

@@ -176,7 +176,7 @@ MAX_NAME_CHARS = 100
 _SETTINGS = {  # field: (check, argument); fields other versions may add are left to themselves
     "runs": ("int", (1, None)), "agent": ("str", None), "trajectory": ("str?", None),
     "tip_strength": ("number", (0.0, 100.0)), "max_episodes": ("int", (1, None)), "seed": ("int", (0, 2**63 - 1)),
-    "shards": ("int", (1, None)), "bounded_target": ("bool", None),
+    "shards": ("int", (1, None)), "bounded_target": ("bool?", None),
     "turn_degrees": ("angle", (-MAX_ANGLE_DEGREES, MAX_ANGLE_DEGREES)), "mirror": ("bool", None),
     "bend_degrees": ("angle", (-MAX_ANGLE_DEGREES, MAX_ANGLE_DEGREES)), "steepness": ("number", (0.0, MAX_STEEPNESS)),
     "tips": ("str", None), "tip_ranges": ("str?", None),
@@ -276,7 +276,7 @@ def check_document(document: Any) -> None:
 def _check_fields(fields: dict[str, Any], where: str, checks: dict[str, tuple[str, Any]]) -> None:
     """Each field of `checks` that `fields` holds, checked; other fields are left to themselves."""
     for key, (kind, bounds) in checks.items():
-        if key not in fields or (kind == "str?" and fields[key] is None):
+        if key not in fields or (kind in ("str?", "bool?") and fields[key] is None):
             continue
         value, at = fields[key], f"{where}.{key}"
         if kind == "int":
@@ -286,7 +286,7 @@ def _check_fields(fields: dict[str, Any], where: str, checks: dict[str, tuple[st
         elif kind == "number":
             if _number(value, at, *bounds) == 0.0:
                 raise _Invalid(at, "must be positive, found 0")
-        elif kind == "bool" and not isinstance(value, bool):
+        elif kind in ("bool", "bool?") and not isinstance(value, bool):
             raise _Invalid(at, f"must be true or false, found {_found(value)}")
         elif kind in ("str", "str?") and not isinstance(value, str):
             raise _Invalid(at, f"must be text, found {_found(value)}")

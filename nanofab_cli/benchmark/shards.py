@@ -52,8 +52,9 @@ class ShardTask:
     seed: int
     """The seed of the shard's random stream (`Shard.seed`)."""
     max_episodes: int
-    bounded_target: bool
-    """The agents' Expected-SARSA target clipped to the returns the task can give (`AgentConfig`)."""
+    bounded_target: bool | None
+    """The agents' Expected-SARSA target clipped to the returns the task can give (`AgentConfig`);
+    None: each variant's own default."""
     tip: SimulatedTip | tuple[SimulatedTip, ...]
     """The tip every run of the shard lifts with, or each run's own tip, in the order of `runs`."""
     nonstationarity: Nonstationarity | None = None

@@ -180,3 +180,11 @@ def test_a_lift_with_a_second_kind_is_saved_in_its_kind_and_reported_with_a_note
     stats, figures = build.run([], tip="T", out_dir=tmp_path / "figures", profiles_root=tmp_path)
     assert not any(p.name == build.FIGURE_NAMES["value_function"] for p in figures)
     assert stats.notes == ["T: agents of kind tally have no figure of their snapshots; none is drawn"]
+
+
+def test_a_kind_is_given_only_its_own_settings_and_only_those_given():
+    settings = {"bounded_target": False, "gamma": 0.5}
+    assert kinds.get("q-network").options_of(settings) == {"bounded_target": False}
+    assert kinds.get("corridor-planner").options_of(settings) == {}
+    # None is "not given": the variant keeps its own default rather than being told one
+    assert kinds.get("q-network").options_of({"bounded_target": None}) == {}

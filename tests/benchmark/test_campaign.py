@@ -67,16 +67,17 @@ def test_paper_target_setting_reaches_every_shards_agents(monkeypatch):
     seen = []
 
     def recording(*args, agent_options=None, **kwargs):
-        seen.append(agent_options["bounded_target"])
+        seen.append(agent_options.get("bounded_target", "not given"))
         return simulate_variant(*args, agent_options=agent_options, **kwargs)
 
     monkeypatch.setattr(shards_module, "simulate_variant", recording)
     monkeypatch.setattr(campaign.os, "cpu_count", lambda: 1)  # in this process, where the recorder is
-    for bounded in (False, True):
+    for bounded in (False, True, None):
         settings = campaign.SimulateSettings(runs=2, seed=3, shards=2, bounded_target=bounded, **QUICK)
         outcome = campaign.run(settings, campaign.simulated_tip(settings))
         assert outcome.settings.as_dict()["bounded_target"] is bounded
-    assert seen == [False, False, True, True]
+    # None (no --paper-target / --bounded-target): not passed, so each variant keeps its own default
+    assert seen == [False, False, True, True, "not given", "not given"]
 
 
 def test_the_results_name_each_variants_agent_kind_and_the_report_draws_its_figure_by_it():

@@ -167,12 +167,13 @@ def test_ctrl_c_stops_every_shard_at_once_with_one_line_and_writes_nothing(tmp_p
         pytest.fail("a process of the interrupted simulate is still alive")
 
 
-def test_paper_target_is_recorded_in_the_results(tmp_path):
+@pytest.mark.parametrize("flag, recorded", [("--paper-target", False), ("--bounded-target", True), (None, None)])
+def test_the_target_given_or_not_is_recorded_in_the_results(tmp_path, flag, recorded):
     out = tmp_path / "r.json"
-    result = nanofab("simulate", "--runs", "1", "--tip-strength", "2.5", "--max-episodes", "2", "--paper-target",
-                     "--out", str(out))
+    result = nanofab("simulate", "--runs", "1", "--tip-strength", "2.5", "--max-episodes", "2",
+                     *([flag] if flag else []), "--out", str(out))
     assert result.returncode == 0, result.stderr
-    assert read_results(out)["settings"]["bounded_target"] is False
+    assert read_results(out)["settings"]["bounded_target"] is recorded
 
 
 # --- the shard workers end with their parent, however it ends

@@ -105,6 +105,15 @@ def test_the_real_documents_themselves_are_read(documents, tmp_path):
         assert from_results_file(path).groups
 
 
+@pytest.mark.parametrize("bounded_target", [None, True, False])
+def test_a_target_given_or_left_to_each_variant_is_read(documents, tmp_path, bounded_target):
+    document = copy.deepcopy(documents[1])
+    document["settings"]["bounded_target"] = bounded_target  # null: simulate was given neither target flag
+    path = tmp_path / "r.json"
+    path.write_text(json.dumps(document))
+    assert from_results_file(path).groups
+
+
 @pytest.mark.parametrize(
     "change, fragments",
     [
@@ -123,6 +132,7 @@ def test_the_real_documents_themselves_are_read(documents, tmp_path):
         (lambda d: d.__setitem__("settings", {"steepness": 0}), ["settings.steepness", "positive"]),
         (lambda d: d.__setitem__("settings", {"turn_degrees": 1e6}), ["settings.turn_degrees", "within"]),
         (lambda d: d.__setitem__("settings", {"mirror": "yes"}), ["settings.mirror", "true or false"]),
+        (lambda d: d.__setitem__("settings", {"bounded_target": "no"}), ["settings.bounded_target", "true or false"]),
         (lambda d: d.__setitem__("population", {"ranges": {}}), ["population", "missing field 'tips'"]),
         (lambda d: d.__setitem__("population", {"tips": [{"run": 0}]}), ["population.tips[0]", "missing fields"]),
         (lambda d: d.__setitem__("population", {"tips": [{"run": 0, "turn_degrees": 0, "mirror": False,

@@ -34,7 +34,7 @@ experiments:
     max_episodes: 150
     seed: 0
     shards: 2
-    bounded_target: true
+    bounded_target: null
     turn_degrees: 0.0
     mirror: false
     bend_degrees: 0.0
