@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from typing import Mapping
 
 
 @dataclass(frozen=True)
@@ -78,13 +79,29 @@ VARIANTS = ("both", "model-based", "rupture-avoidance", "baseline")
 Written here only; the registry (kinds.py) gives them to `simulate --agent` and to the report's order."""
 
 
-def variant_config(variant: str, base: AgentConfig | None = None) -> AgentConfig:
-    """The configuration of one of the four variants of Fig. 2D."""
-    base = base or AgentConfig()
-    with_model = variant in ("both", "model-based")
-    with_avoidance = variant in ("both", "rupture-avoidance")
+PAPER_CHOICES: dict[str, object] = {"input_scale_per_angstrom": 1.0, "bounded_target": False}
+"""The paper's own values of the two settings where AgentConfig's defaults are ours: positions in Å and
+the Expected-SARSA target unclipped. Ours were chosen on `both` (see their fields)."""
+
+VARIANT_DEFAULTS: dict[str, dict[str, object]] = {"model-based": PAPER_CHOICES}
+"""Where a variant's default settings are not AgentConfig's, and which.
+
+model-based (Dyna without rupture avoidance) trains near-greedily (T_train = T_act), and our two
+choices, made for `both`, made it worse: within 80 episodes on the built-in tip, 2 of 40 runs lifted
+with them and 11 of 40 with the paper's values (seeds 0 and 1, 20 runs each; Fisher's exact test
+p = 0.013; README, "The experiment"). The other two variants were not measured with the paper's values
+and keep ours. A setting given explicitly (Agent.create's options, `simulate --paper-target`) wins."""
+
+
+def variant_config(variant: str, base: AgentConfig | None = None,
+                   options: Mapping[str, object] | None = None) -> AgentConfig:
+    """The configuration of one of the four variants of Fig. 2D: `base` (default: AgentConfig()), the
+    variant's own defaults (VARIANT_DEFAULTS) over it, the `options` given over those."""
     if variant not in VARIANTS:
         raise ValueError(f"unknown agent variant {variant!r}; choose one of {', '.join(VARIANTS)}")
+    base = replace(base or AgentConfig(), **{**VARIANT_DEFAULTS.get(variant, {}), **(options or {})})
+    with_model = variant in ("both", "model-based")
+    with_avoidance = variant in ("both", "rupture-avoidance")
     return replace(
         base,
         model_fraction=base.model_fraction if with_model else 0.0,

@@ -8,7 +8,8 @@ It satisfies interface.LiftingAgent, which is all the simulation, the lift engin
 
 from __future__ import annotations
 
-from dataclasses import asdict, replace
+import math
+from dataclasses import asdict
 from typing import Any, Mapping
 
 import torch
@@ -17,6 +18,26 @@ from nanofab_cli.agent import dyna, lattice, network
 from nanofab_cli.agent.config import AgentConfig, variant_config
 from nanofab_cli.agent.replay import Batch, Experience, columns, network_units
 from nanofab_cli.agent.targets import boltzmann, expected_sarsa_target, return_bounds
+
+
+EARLIER_SNAPSHOT_INPUT_SCALE = 3.0
+"""The input scale of a snapshot of the network's parameters alone, as snapshots were before they named
+theirs: every Q-agent then saw positions in units of 1/3 Å."""
+
+
+def snapshot_network(values) -> tuple[torch.Tensor, float]:
+    """The parameters (N_PARAMS,) and input scale of an `Agent.snapshot`, or of an earlier snapshot, which
+    held the parameters alone; ValueError if `values` is neither."""
+    values = torch.as_tensor(values, dtype=torch.float32).reshape(-1)
+    if values.numel() == network.N_PARAMS:
+        return values, EARLIER_SNAPSHOT_INPUT_SCALE
+    if values.numel() != network.N_PARAMS + 1:
+        raise ValueError(f"network weights of {values.numel()} values, expected {network.N_PARAMS} and the input "
+                         f"scale ({network.N_PARAMS + 1})")
+    scale = float(values[-1])
+    if not (math.isfinite(scale) and 0 < scale <= 1000):
+        raise ValueError(f"an input scale of {scale}, which must lie in (0, 1000]")
+    return values[:-1], scale
 
 
 class Agent:
@@ -39,16 +60,15 @@ class Agent:
     @classmethod
     def create(cls, variant: str, runs: int, seed: int = 0, options: Mapping[str, Any] | None = None,
                base: AgentConfig | None = None) -> "Agent":
-        """A new agent of one of the four variants of Fig. 2D (config.VARIANTS), from `base` (default: the
-        paper's) with `options` (AgentConfig fields by name, e.g. bounded_target) set on it."""
-        base = base or AgentConfig()
+        """A new agent of one of the four variants of Fig. 2D (config.VARIANTS), from `base` (default:
+        AgentConfig()) with the variant's own defaults, and `options` (AgentConfig fields by name, e.g.
+        bounded_target) set over both."""
         if options:
             unknown = sorted(set(options) - set(AgentConfig.__dataclass_fields__))
             if unknown:
                 raise ValueError(f"{unknown[0]}: not a setting of the {cls.kind} agent "
                                  f"(its settings are the fields of AgentConfig)")
-            base = replace(base, **options)
-        return cls(variant_config(variant, base), runs, seed=seed)
+        return cls(variant_config(variant, base, options), runs, seed=seed)
 
     @property
     def runs(self) -> int:
@@ -145,8 +165,9 @@ class Agent:
         return agent
 
     def snapshot(self, row: int) -> list[float]:
-        """Run `row`'s live network parameters (network.LAYOUT, flat), from which the report draws V (Fig. 2C)."""
-        return self.params[row].tolist()
+        """Run `row`'s live network parameters (network.LAYOUT, flat) and, last, the scale of its inputs
+        (input_scale_per_angstrom, which differs between variants): from these the report draws V (Fig. 2C)."""
+        return self.params[row].tolist() + [float(self.config.input_scale_per_angstrom)]
 
     def state_dict(self) -> dict:
         """Everything the agent knows, as tensors and plain values (no objects), safe to save and reload."""

@@ -9,7 +9,6 @@ fail) took 276 and 495 MB, 1.8 MB per run, where 3.6 MB are estimated.
 from __future__ import annotations
 
 import math
-from dataclasses import replace
 from typing import Any, Mapping
 
 from drivers.task import SUCCESS_Z_INDEX
@@ -41,4 +40,4 @@ def bytes_per_run(config: AgentConfig, max_episodes: int) -> int:
 
 def estimate(variant: str, max_episodes: int, options: Mapping[str, Any] | None = None) -> int:
     """The kind's estimate (kinds.AgentKind.memory): a run of `variant` with `options` over max_episodes."""
-    return bytes_per_run(variant_config(variant, replace(AgentConfig(), **dict(options or {}))), max_episodes)
+    return bytes_per_run(variant_config(variant, options=options), max_episodes)

@@ -163,9 +163,13 @@ class QNetworkArrays:
             _check_experience(arrays)
 
     def check_snapshot(self, field: str, values: list) -> None:
-        """The live network's parameters, N_PARAMS finite numbers."""
-        if len(values) != network.N_PARAMS or not all(is_number(v) and math.isfinite(v) for v in values):
-            raise SchemaError(field, f"must be the network's {network.N_PARAMS} finite parameters")
+        """The live network's parameters, N_PARAMS finite numbers, and its input scale (learner.snapshot_network;
+        a snapshot written before snapshots named their scale has the parameters alone)."""
+        if (len(values) not in (network.N_PARAMS, network.N_PARAMS + 1)
+                or not all(is_number(v) and math.isfinite(v) for v in values)):
+            raise SchemaError(field, f"must be the network's {network.N_PARAMS} finite parameters and its input scale")
+        if len(values) == network.N_PARAMS + 1 and not 0 < values[-1] <= 1000:
+            raise SchemaError(field, f"its last value, the input scale, must lie in (0, 1000], found {values[-1]}")
 
 
 def _check_weights(weights: dict[str, torch.Tensor]) -> None:

@@ -54,23 +54,28 @@ def _extent(projected: list[np.ndarray]) -> tuple[tuple[float, float], tuple[flo
     return (d_low, d_high), (0.0, z_high)
 
 
-def state_values(params: np.ndarray, positions_angstrom: np.ndarray) -> np.ndarray:
-    """V(s) = sum_a softmax(Q / T_act) Q for (snapshots, N_PARAMS) weights at (N, 3) positions: (snapshots, N)."""
+def state_values(snapshots: np.ndarray, positions_angstrom: np.ndarray) -> np.ndarray:
+    """V(s) = sum_a softmax(Q / T_act) Q at (N, 3) positions for (snapshots, values) Q-agent snapshots (each its
+    network's weights and input scale, `learner.snapshot_network`): (snapshots, N)."""
     import torch
 
     from nanofab_cli.agent import AgentConfig, network
+    from nanofab_cli.agent.learner import snapshot_network
     from nanofab_cli.agent.targets import boltzmann
 
-    params = np.asarray(params, dtype=np.float32)
-    if params.ndim != 2 or params.shape[1] != network.N_PARAMS:
-        raise ReportError(f"network weights of {params.shape[-1]} values, expected {network.N_PARAMS}")
-    # The showcase keeps no configuration; every variant acts with the default T_act and input scale.
-    config = AgentConfig()
-    flat = torch.from_numpy(params)
-    x = torch.from_numpy(np.asarray(positions_angstrom, dtype=np.float32)) * config.input_scale_per_angstrom
-    with torch.no_grad():
-        q, _ = network.forward(network.layers(flat), x.unsqueeze(0).expand(len(flat), -1, -1).contiguous())
-        v = (boltzmann(q, config.T_act) * q).sum(dim=-1)
+    snapshots = np.asarray(snapshots, dtype=np.float32)
+    if snapshots.ndim != 2:
+        raise ReportError(f"snapshots of shape {snapshots.shape}, expected one row of network weights each")
+    try:
+        parts = [snapshot_network(row) for row in snapshots]
+    except ValueError as exc:
+        raise ReportError(str(exc)) from None
+    flat = torch.stack([params for params, _ in parts])
+    scale = torch.tensor([s for _, s in parts], dtype=torch.float32).view(-1, 1, 1)
+    x = torch.from_numpy(np.asarray(positions_angstrom, dtype=np.float32)).unsqueeze(0) * scale
+    with torch.no_grad():  # every variant acts with the same temperature, T_act
+        q, _ = network.forward(network.layers(flat), x.contiguous())
+        v = (boltzmann(q, AgentConfig().T_act) * q).sum(dim=-1)
     return v.numpy().astype(float)
 
 

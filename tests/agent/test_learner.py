@@ -4,6 +4,7 @@ import pytest
 import torch
 
 from nanofab_cli.agent import Agent, AgentConfig, network, variant_config
+from nanofab_cli.agent.learner import snapshot_network
 from nanofab_cli.agent.config import VARIANTS
 
 ORIGIN = torch.zeros(1, 3, dtype=torch.long)
@@ -220,12 +221,29 @@ def test_mark_inherited_marks_every_transition_recorded_so_far():
     assert agent.experience.size.tolist() == [5, 5]
 
 
-def test_snapshot_is_the_runs_live_network_as_plain_numbers():
-    agent = Agent(AgentConfig(), runs=2, seed=0)
+def test_snapshot_is_the_runs_live_network_and_its_input_scale_as_plain_numbers():
+    agent = Agent(AgentConfig(input_scale_per_angstrom=2.5), runs=2, seed=0)
     snapshot = agent.snapshot(1)
-    assert isinstance(snapshot, list) and len(snapshot) == network.N_PARAMS
+    assert isinstance(snapshot, list) and len(snapshot) == network.N_PARAMS + 1
     assert all(isinstance(v, float) for v in snapshot)
-    assert torch.equal(torch.tensor(snapshot), agent.params[1])
+    assert torch.equal(torch.tensor(snapshot[:-1]), agent.params[1]) and snapshot[-1] == 2.5
+    params, scale = snapshot_network(snapshot)
+    assert torch.equal(params, agent.params[1]) and scale == 2.5
+    # a snapshot written before snapshots named their scale holds the weights alone, seen in 1/3 Å
+    assert snapshot_network(snapshot[:-1])[1] == 3.0
+    with pytest.raises(ValueError, match="expected"):
+        snapshot_network(snapshot + [1.0])
+
+
+def test_model_based_defaults_to_the_papers_units_and_target_and_a_given_setting_wins():
+    model_based = Agent.create("model-based", runs=1).config
+    assert (model_based.input_scale_per_angstrom, model_based.bounded_target) == (1.0, False)
+    assert (model_based.model_fraction, model_based.T_train) == (AgentConfig().model_fraction, AgentConfig().T_act)
+    for variant in ("both", "rupture-avoidance", "baseline"):  # ours, chosen on both
+        config = Agent.create(variant, runs=1).config
+        assert (config.input_scale_per_angstrom, config.bounded_target) == (3.0, True), variant
+    given = Agent.create("model-based", runs=1, options={"bounded_target": True}).config
+    assert (given.input_scale_per_angstrom, given.bounded_target) == (1.0, True)
 
 
 def test_options_set_fields_of_the_configuration_and_an_unknown_one_is_refused_by_name():

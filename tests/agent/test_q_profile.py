@@ -61,10 +61,13 @@ def test_the_configuration_is_checked_field_by_field_with_the_field_inside_agent
     assert whole.value.field == "" and "T_train must not be 0" in whole.value.problem
 
 
-def test_a_snapshot_must_be_the_networks_parameters():
-    ARRAYS.check_snapshot("x", [0.5] * network.N_PARAMS)
+def test_a_snapshot_must_be_the_networks_parameters_and_its_input_scale():
+    ARRAYS.check_snapshot("x", [0.5] * network.N_PARAMS)  # written before snapshots named their scale
+    ARRAYS.check_snapshot("x", [0.5] * network.N_PARAMS + [1.0])
+    with pytest.raises(SchemaError, match="x: its last value, the input scale, must lie in"):
+        ARRAYS.check_snapshot("x", [0.5] * network.N_PARAMS + [0.0])
     for values in ([0.5] * 10, [float("nan")] * network.N_PARAMS, ["a"] * network.N_PARAMS):
-        with pytest.raises(SchemaError, match=f"x: must be the network's {network.N_PARAMS} finite parameters"):
+        with pytest.raises(SchemaError, match=f"x: must be the network.s {network.N_PARAMS} finite parameters and"):
             ARRAYS.check_snapshot("x", values)
 
 

@@ -8,7 +8,8 @@ from matplotlib.collections import PathCollection, QuadMesh
 from matplotlib.image import AxesImage, imread
 
 from nanofab_cli.report import figures, maps
-from nanofab_cli.report.groups import Episode, Experiment, Group, ShowcaseSnapshots, ValueSnapshot, report_statistics
+from nanofab_cli.report.groups import (Episode, Experiment, Group, ReportError, ShowcaseSnapshots, ValueSnapshot,
+                                      report_statistics)
 from nanofab_cli.report.swarm import swarm_offsets
 
 
@@ -162,6 +163,32 @@ def test_value_plane_equals_the_agents_own_value_function(showcase):
     np.testing.assert_allclose(t[:, 0], np.hypot(showcase.snapshots[0].trajectory[:, 0], showcase.snapshots[0].trajectory[:, 1]), atol=1e-9)
     assert plane.ruptures[0] == pytest.approx((t[-1, 0], 3.0))
     assert plane.ruptures[1] is None
+
+
+@pytest.mark.parametrize("variant", ["both", "model-based"])
+def test_a_snapshot_is_drawn_in_its_own_agents_input_units(variant):
+    """model-based sees positions in Å, both in units of 1/3 Å: each snapshot names its scale, and V is its agent's."""
+    import torch
+
+    from nanofab_cli.agent import Agent
+    from nanofab_cli.report.value import state_values
+
+    agent = Agent.create(variant, runs=1, seed=4)
+    positions = np.array([[0.0, 0.0, 0.0], [-3.0, -2.0, 7.5], [-8.0, -7.0, 13.0]])
+    drawn = state_values(np.array([agent.snapshot(0)]), positions)
+    own = agent.value(torch.tensor(positions, dtype=torch.float32).unsqueeze(0))
+    np.testing.assert_allclose(drawn[0], own[0].numpy(), atol=1e-5)
+    other_scale = state_values(np.array([agent.snapshot(0)[:-1] + [7.0]]), positions)
+    assert np.abs(other_scale - drawn).max() > 1e-3  # the scale is used, not assumed
+
+
+def test_a_snapshot_of_neither_the_weights_nor_the_weights_and_a_scale_is_a_report_error():
+    from nanofab_cli.agent import network
+    from nanofab_cli.report.value import state_values
+
+    for values in ([0.1] * (network.N_PARAMS + 2), [0.1] * network.N_PARAMS + [-1.0]):
+        with pytest.raises(ReportError):
+            state_values(np.array([values]), np.zeros((1, 3)))
 
 
 def test_value_figure_shows_v_trajectory_and_rupture_per_snapshot(showcase, tmp_path):
