@@ -192,13 +192,17 @@ def test_more_signals_while_it_stops_do_not_cut_the_return_to_the_origin_short(t
         history = output_history(lab)
         process, log_path = start_lift(station, profiles)
         wait_mid_episode_two(process, log_path)
-        for signum in (signal.SIGTERM, signal.SIGHUP, signal.SIGINT, signal.SIGQUIT, signal.SIGTERM):
+        burst = (signal.SIGTERM, signal.SIGHUP, signal.SIGINT, signal.SIGQUIT, signal.SIGTERM)
+        for signum in burst:
             if process.poll() is None:
                 process.send_signal(signum)
             time.sleep(0.002)
         _, err = finish(process)
         assert process.returncode == 3, err
-        assert [line for line in err.splitlines() if line.strip()] == [stopped_line(signal.SIGTERM)], err
+        # One line, naming the signal it stopped for. Which one that is depends on the machine's load: signals
+        # that arrive before the interpreter runs its handlers are handled in order of their numbers, so on a
+        # busy machine SIGHUP (1) comes before the SIGTERM (15) sent 2 ms earlier.
+        assert [line for line in err.splitlines() if line.strip()] in [[stopped_line(s)] for s in burst], err
         assert outputs(lab) == {channel: 0.0 for channel in outputs(lab)}
         assert_within_envelope(history, station)
         assert_profile_whole(profiles)
