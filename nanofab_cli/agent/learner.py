@@ -36,7 +36,7 @@ def snapshot_network(values) -> tuple[torch.Tensor, float]:
                          f"scale ({network.N_PARAMS + 1})")
     scale = float(values[-1])
     if not (math.isfinite(scale) and 0 < scale <= 1000):
-        raise ValueError(f"an input scale of {scale}, which must lie in (0, 1000]")
+        raise ValueError(f"its last value, the input scale, must lie in (0, 1000], found {scale:g}")
     return values[:-1], scale
 
 

@@ -23,6 +23,7 @@ import torch
 from nanofab_cli.agent import lattice, network
 from nanofab_cli.agent.config import AgentConfig
 from nanofab_cli.agent.interface import ArrayFile
+from nanofab_cli.agent.learner import snapshot_network
 from nanofab_cli.agent.replay import COLUMNS
 from nanofab_cli.field_checks import SchemaError, found, integer, is_number, mapping, number
 
@@ -168,8 +169,10 @@ class QNetworkArrays:
         if (len(values) not in (network.N_PARAMS, network.N_PARAMS + 1)
                 or not all(is_number(v) and math.isfinite(v) for v in values)):
             raise SchemaError(field, f"must be the network's {network.N_PARAMS} finite parameters and its input scale")
-        if len(values) == network.N_PARAMS + 1 and not 0 < values[-1] <= 1000:
-            raise SchemaError(field, f"its last value, the input scale, must lie in (0, 1000], found {values[-1]}")
+        try:
+            snapshot_network(values)  # the scale's bounds: the figure reads a snapshot by the same rule
+        except ValueError as exc:
+            raise SchemaError(field, str(exc)) from None
 
 
 def _check_weights(weights: dict[str, torch.Tensor]) -> None:

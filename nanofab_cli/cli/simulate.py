@@ -36,9 +36,9 @@ AGENT_CHOICES = VARIANTS + ("all",)
 @click.option("--shards", type=params.Count(1, params.MAX_SHARDS), default=2, show_default=True,
               help="Split the runs into this many independent batches, run in parallel on up to as many cores. "
                    "The results depend on --seed and --shards only, never on the machine.")
-@click.option("--paper-target/--bounded-target", "paper_target", default=None,
-              help="Train every Q-agent on the paper's Expected-SARSA target as it is, or on the target clipped to "
-                   "the returns the task can give. Default: each variant's own (see the README's agent section).")
+@click.option("--bounded-target/--paper-target", "bounded_target", default=None,
+              help="Train every Q-agent on the Expected-SARSA target clipped to the returns the task can give, or "
+                   "on the paper's target as it is. Default: each variant's own (see the README's agent section).")
 @click.option("--out", type=click.Path(path_type=Path, dir_okay=False), help="Write the results file (JSON) here.")
 @click.option("--save-agent", type=click.Path(path_type=Path, file_okay=False),
               help="Save the first run to succeed as a pretrained agent (profile folder), e.g. profiles/pretrained.")
@@ -47,7 +47,7 @@ AGENT_CHOICES = VARIANTS + ("all",)
                    "it succeeds or reaches --max-episodes, its memory carried from tip to tip; the agent after the "
                    "last tip is saved. Takes the place of --runs and --shards.")
 def simulate(runs, agent, trajectory, tip_strength, turn_degrees, mirror, bend_degrees, steepness, tips,
-             tip_changes, drift, max_episodes, seed, shards, paper_target, out, save_agent, pretrain_tips) -> None:
+             tip_changes, drift, max_episodes, seed, shards, bounded_target, out, save_agent, pretrain_tips) -> None:
     """Run many independent agents at once against the synthetic corridor task."""
     from drivers.signals import Stopped, stop_signals
     from drivers.simulated.corridor import TrajectoryError
@@ -57,7 +57,7 @@ def simulate(runs, agent, trajectory, tip_strength, turn_degrees, mirror, bend_d
         runs, shards = _pretraining_counts(pretrain_tips, save_agent)
     try:
         settings = campaign.SimulateSettings(runs, agent, trajectory, tip_strength, max_episodes, seed, shards,
-                                             bounded_target=None if paper_target is None else not paper_target, turn_degrees=turn_degrees,
+                                             bounded_target=bounded_target, turn_degrees=turn_degrees,
                                              mirror=mirror, bend_degrees=bend_degrees, steepness=steepness,
                                              tips="single" if tips == "single" else "population",
                                              tip_ranges=tips if isinstance(tips, Path) else None,
