@@ -56,6 +56,10 @@ SINGLE_TIP_OPTIONS = {"--turn": "turn_degrees", "--mirror": "mirror", "--bend": 
                       "--steepness": "steepness", "--tip-strength": "tip_strength"}
 """The options that describe the single tip, and their settings."""
 
+AGENT_SETTINGS = ("bounded_target",)
+"""The settings of a simulation that a kind of agent may take as options (each kind names its own in
+`AgentKind.settings`, and is given only those: `AgentKind.options_of`)."""
+
 
 @dataclass(frozen=True)
 class SimulateSettings:
@@ -134,13 +138,18 @@ class SimulateSettings:
         Checked just before the work (`simulate` does), not on construction, so that settings do not
         depend on what else the machine is running."""
         problem = capacity.runs_problem(capacity.Plan(self.runs, self.variants, self.max_episodes, self.shards,
-                                                      self.bounded_target))
+                                                      self.agent_settings()))
         if problem:
             raise ValueError(problem)
         per_shard = -(-self.runs // min(self.shards, self.runs))
         if per_shard > MAX_RUNS_PER_SHARD:
             raise ValueError(f"--runs {self.runs} in {self.shards} shard(s) is {per_shard} runs per shard, more than "
                              f"{MAX_RUNS_PER_SHARD}; use more --shards")
+
+    def agent_settings(self) -> tuple[tuple[str, Any], ...]:
+        """The settings that agents may take, as (name, value) pairs, for the shards and the memory plan (data that
+        crosses into worker processes); a kind takes its own, a value None is not given (each variant's default)."""
+        return tuple((name, getattr(self, name)) for name in AGENT_SETTINGS)
 
     def nonstationarity(self) -> Nonstationarity | None:
         """How the runs' tips change and drift, None if they do not (both 0)."""
@@ -272,7 +281,7 @@ def shard_tasks(settings: SimulateSettings, tip: SimulatedTip | PopulationTips) 
         runs = tuple(shard.run_ids(settings.runs))
         tips = tip.of_runs(runs) if isinstance(tip, PopulationTips) else tip
         tasks.append(ShardTask(shard.variant, runs, shard.seed(settings.seed), settings.max_episodes,
-                               settings.bounded_target, tips, settings.nonstationarity()))
+                               settings.agent_settings(), tips, settings.nonstationarity()))
     return tasks
 
 

@@ -9,8 +9,9 @@ episode limit with every episode at its longest is the worst case, and that is w
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
+from typing import Any
 
 from nanofab_cli.agent import kinds
 
@@ -35,8 +36,8 @@ class Plan:
     variants: tuple[str, ...]
     max_episodes: int
     shards: int
-    bounded_target: bool | None = None
-    """As the simulation's setting: None is each variant's own default."""
+    agent_settings: tuple[tuple[str, Any], ...] = ()
+    """The simulation's settings that agents may take (`SimulateSettings.agent_settings`); each kind its own."""
     cores: int = os.cpu_count() or 1
 
     def peak_bytes(self) -> int:
@@ -53,16 +54,16 @@ class Plan:
     def bytes_per_run(self, variant: str) -> int:
         """One run of `variant` in its shard, as its kind estimates it with the settings this plan gives it."""
         kind = kinds.of_variant(variant)
-        return kind.bytes_per_run(variant, self.max_episodes, kind.options_of({"bounded_target": self.bounded_target}))
+        return kind.bytes_per_run(variant, self.max_episodes, kind.options_of(dict(self.agent_settings)))
 
     def largest_runs(self, available: int) -> int:
         """The most runs whose peak fits into `available` bytes (0 if not even one does)."""
         low, high = 0, 1
-        while Plan(high, self.variants, self.max_episodes, self.shards, self.bounded_target, self.cores).peak_bytes() <= available:
+        while replace(self, runs=high).peak_bytes() <= available:
             low, high = high, high * 2
         while high - low > 1:
             middle = (low + high) // 2
-            fits = Plan(middle, self.variants, self.max_episodes, self.shards, self.bounded_target, self.cores)
+            fits = replace(self, runs=middle)
             low, high = (middle, high) if fits.peak_bytes() <= available else (low, middle)
         return low
 

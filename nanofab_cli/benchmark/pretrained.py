@@ -180,7 +180,7 @@ def run_pretraining(settings, tips, on_progress: Callable[[Progress], None] | No
     count = settings.pretrain_tips
     with stop_signals(StopOnSignal()):
         pretraining = pretrain(settings.agent, tips.of_runs(range(count)), settings.max_episodes, settings.seed,
-                               agent_options=kinds.of_variant(settings.agent).options_of({"bounded_target": settings.bounded_target}),
+                               agent_options=kinds.of_variant(settings.agent).options_of(dict(settings.agent_settings())),
                                on_progress=on_progress,
                                nonstationarity=settings.nonstationarity())
     outcome = SimulationOutcome(settings, [pretraining.result], pretraining.result.wall_time_s, population=tips)

@@ -52,9 +52,9 @@ class ShardTask:
     seed: int
     """The seed of the shard's random stream (`Shard.seed`)."""
     max_episodes: int
-    bounded_target: bool | None
-    """The agents' Expected-SARSA target clipped to the returns the task can give (`AgentConfig`);
-    None: each variant's own default."""
+    agent_settings: tuple[tuple[str, Any], ...]
+    """The campaign's settings that agents may take, as (name, value) pairs (`SimulateSettings.agent_settings`;
+    a value None is not given); each kind takes its own (`AgentKind.options_of`)."""
     tip: SimulatedTip | tuple[SimulatedTip, ...]
     """The tip every run of the shard lifts with, or each run's own tip, in the order of `runs`."""
     nonstationarity: Nonstationarity | None = None
@@ -62,7 +62,7 @@ class ShardTask:
 
     def agent_options(self) -> dict[str, Any]:
         """The settings of the task that are options of its agents' kind (passed on to the kind, which knows them)."""
-        return kinds.of_variant(self.variant).options_of({"bounded_target": self.bounded_target})
+        return kinds.of_variant(self.variant).options_of(dict(self.agent_settings))
 
     def tips(self) -> TipBatch:
         """The tip of each of the shard's runs, in the order of `runs`."""

@@ -1,6 +1,7 @@
 """The simulate job: runs split into shards, computed in parallel or not, with the same results."""
 
 import json
+import unittest.mock
 from pathlib import Path
 
 import pytest
@@ -78,6 +79,27 @@ def test_paper_target_setting_reaches_every_shards_agents(monkeypatch):
         assert outcome.settings.as_dict()["bounded_target"] is bounded
     # None (no --paper-target / --bounded-target): not passed, so each variant keeps its own default
     assert seen == [False, False, True, True, "not given", "not given"]
+
+
+def test_every_setting_a_kind_takes_is_one_a_simulation_gives_and_its_memory_plan_sees_it():
+    from nanofab_cli.agent import kinds
+    from nanofab_cli.benchmark import capacity
+
+    for kind in kinds.KINDS.values():
+        assert set(kind.settings) <= set(campaign.AGENT_SETTINGS), kind.name
+    settings = campaign.SimulateSettings(runs=3, agent="both", bounded_target=False)
+    assert settings.agent_settings() == (("bounded_target", False),)
+    # the memory plan gives each kind the same options as its shards do
+    seen = []
+    real = kinds.AgentKind.bytes_per_run
+
+    def recording(self, variant, max_episodes, options=None):
+        seen.append((self.name, dict(options or {})))
+        return real(self, variant, max_episodes, options)
+
+    with unittest.mock.patch.object(kinds.AgentKind, "bytes_per_run", recording):
+        capacity.Plan(3, ("both", "plan"), 10, 1, settings.agent_settings()).peak_bytes()
+    assert ("q-network", {"bounded_target": False}) in seen and ("corridor-planner", {}) in seen
 
 
 def test_the_results_name_each_variants_agent_kind_and_the_report_draws_its_figure_by_it():

@@ -14,8 +14,8 @@ from nanofab_cli.benchmark.shards import InProcess, ShardTask
 
 
 def test_the_pool_computes_the_same_results_as_this_process():
-    tasks = [ShardTask("both", (0, 2), 11, 4, True, SimulatedTip(strength=2.5)),
-             ShardTask("baseline", (1, 3, 5), 12, 3, False, SimulatedTip(strength=1.5))]
+    tasks = [ShardTask("both", (0, 2), 11, 4, (("bounded_target", True),), SimulatedTip(strength=2.5)),
+             ShardTask("baseline", (1, 3, 5), 12, 3, (("bounded_target", False),), SimulatedTip(strength=1.5))]
     progress = []
     pooled = LocalPool(2, StopOnSignal()).run(tasks, lambda number, p: progress.append((number, p.variant)))
     here = InProcess().run(tasks, lambda number, p: None)

@@ -8,7 +8,8 @@ from drivers.simulated.tip import SimulatedTip
 from nanofab_cli.benchmark import campaign
 from nanofab_cli.benchmark.shards import InProcess, Shard, ShardTask, merge, run_shard
 
-TASK = ShardTask("both", (1, 4, 7), seed=21, max_episodes=4, bounded_target=True, tip=SimulatedTip(strength=2.0))
+BOUNDED = (("bounded_target", True),)
+TASK = ShardTask("both", (1, 4, 7), seed=21, max_episodes=4, agent_settings=BOUNDED, tip=SimulatedTip(strength=2.0))
 
 
 def runs_of(result):
@@ -30,8 +31,8 @@ def test_a_shards_records_carry_the_global_run_numbers_and_its_showcase_is_its_f
 
 
 def test_a_different_seed_or_tip_is_a_different_task():
-    other_seed = ShardTask("both", TASK.runs, 22, TASK.max_episodes, True, TASK.tip)
-    other_tip = ShardTask("both", TASK.runs, TASK.seed, TASK.max_episodes, True, SimulatedTip(strength=2.1))
+    other_seed = ShardTask("both", TASK.runs, 22, TASK.max_episodes, TASK.agent_settings, TASK.tip)
+    other_tip = ShardTask("both", TASK.runs, TASK.seed, TASK.max_episodes, TASK.agent_settings, SimulatedTip(strength=2.1))
     assert other_seed != TASK and other_tip != TASK
     assert runs_of(run_shard(other_seed)) != runs_of(run_shard(TASK))
 
@@ -43,12 +44,12 @@ def test_the_settings_become_one_task_per_shard_covering_every_run_once():
     assert [(t.variant, t.seed) for t in tasks] == [(s.variant, s.seed(5)) for s in campaign.shards_of(settings)]
     for variant in settings.variants:
         assert sorted(run for t in tasks if t.variant == variant for run in t.runs) == list(range(7))
-    assert all(t.max_episodes == 9 and t.bounded_target is False and t.tip == tip for t in tasks)
+    assert all(t.max_episodes == 9 and t.agent_settings == (("bounded_target", False),) and t.tip == tip for t in tasks)
     assert pickle.loads(pickle.dumps(tasks)) == tasks
 
 
 def test_in_process_hands_out_each_successful_runs_agent_with_its_global_number():
-    easy = ShardTask("both", (3, 5), 2, 20, True, SimulatedTip(strength=6.0))
+    easy = ShardTask("both", (3, 5), 2, 20, BOUNDED, SimulatedTip(strength=6.0))
     succeeded = []
     (result,) = InProcess(on_success=lambda run, agent: succeeded.append((run, agent.runs))).run(
         [easy], lambda number, p: None)
@@ -58,7 +59,7 @@ def test_in_process_hands_out_each_successful_runs_agent_with_its_global_number(
 
 def test_merged_shards_are_one_variant_in_run_order_with_the_showcase_of_run_0():
     shards = [Shard("both", i, 2) for i in range(2)]
-    parts = [run_shard(ShardTask("both", tuple(s.run_ids(5)), s.seed(0), 3, True, SimulatedTip(strength=2.5)))
+    parts = [run_shard(ShardTask("both", tuple(s.run_ids(5)), s.seed(0), 3, BOUNDED, SimulatedTip(strength=2.5)))
              for s in reversed(shards)]
     merged = merge("both", parts)
     assert [r.run for r in merged.runs] == [0, 1, 2, 3, 4]
@@ -83,7 +84,7 @@ def test_a_populations_tasks_carry_each_runs_own_tip_whatever_the_shard_count():
 
 def test_a_task_with_one_tip_per_run_lifts_each_run_with_its_own():
     weak, strong = SimulatedTip(strength=0.5), SimulatedTip(strength=6.0, turn_degrees=90.0)
-    task = ShardTask("both", (0, 1), 2, 20, True, (weak, strong))
+    task = ShardTask("both", (0, 1), 2, 20, BOUNDED, (weak, strong))
     assert task.tips().tips == (weak, strong)
     assert pickle.loads(pickle.dumps(task)) == task
     (result,) = InProcess().run([task], lambda number, p: None)
@@ -91,7 +92,7 @@ def test_a_task_with_one_tip_per_run_lifts_each_run_with_its_own():
 
 
 def test_a_task_with_the_wrong_number_of_tips_is_refused():
-    task = ShardTask("both", (0, 1, 2), 2, 20, True, (SimulatedTip(), SimulatedTip()))
+    task = ShardTask("both", (0, 1, 2), 2, 20, BOUNDED, (SimulatedTip(), SimulatedTip()))
     with pytest.raises(ValueError, match="2 tips for 3 runs"):
         task.tips()
 
@@ -101,7 +102,7 @@ def test_a_kind_is_given_only_the_settings_that_are_its_own(monkeypatch):
 
     toy_kind.register(monkeypatch)
     assert TASK.agent_options() == {"bounded_target": True}
-    tally = ShardTask("tally", (0, 1), 3, 2, False, SimulatedTip())
+    tally = ShardTask("tally", (0, 1), 3, 2, (("bounded_target", False),), SimulatedTip())
     assert tally.agent_options() == {}
     # and it runs: the tally agent takes no bounded_target, which it would refuse
     assert len(run_shard(tally).runs) == 2
