@@ -26,6 +26,7 @@ from drivers.simulated.corridor import (LOWER_BAND_END_ANGSTROM, PLANE_RADIUS_AN
 
 BAND_MARGIN = 0.2
 REGIONS = ("plane", "lower band", "middle", "upper band", "above")
+BELOW_THE_MIDDLE = REGIONS[:2]
 
 
 def region(r: float) -> str:
@@ -44,12 +45,12 @@ def region(r: float) -> str:
 def run_bands(run: dict[str, Any]) -> dict[str, Any]:
     """One run's record (a results file's run): where it ruptured, when it got past the lower band."""
     where = [region(math.dist(p, (0.0, 0.0, 0.0))) for p in run["ruptures"]]
-    past = next((i for i, name in enumerate(where) if name not in ("plane", "lower band")), len(where))
+    past = next((i for i, name in enumerate(where) if name not in BELOW_THE_MIDDLE), len(where))
     return {
         "n": run["n"],
         "past_lower_band": past + 1,
         "after_lower_band": None if run["n"] is None else run["n"] - past - 1,
-        "lower_band_again": sum(1 for name in where[past:] if name in ("plane", "lower band")),
+        "lower_band_again": sum(1 for name in where[past:] if name in BELOW_THE_MIDDLE),
         "ruptures": {name: where.count(name) for name in REGIONS},
     }
 

@@ -1,7 +1,6 @@
 """The simulate job: runs split into shards, computed in parallel or not, with the same results."""
 
 import json
-import unittest.mock
 from pathlib import Path
 
 import pytest
@@ -81,7 +80,7 @@ def test_paper_target_setting_reaches_every_shards_agents(monkeypatch):
     assert seen == [False, False, True, True, "not given", "not given"]
 
 
-def test_every_setting_a_kind_takes_is_one_a_simulation_gives_and_its_memory_plan_sees_it():
+def test_every_setting_a_kind_takes_is_one_a_simulation_gives_and_its_memory_plan_sees_it(monkeypatch):
     from nanofab_cli.agent import kinds
     from nanofab_cli.benchmark import capacity
 
@@ -97,8 +96,8 @@ def test_every_setting_a_kind_takes_is_one_a_simulation_gives_and_its_memory_pla
         seen.append((self.name, dict(options or {})))
         return real(self, variant, max_episodes, options)
 
-    with unittest.mock.patch.object(kinds.AgentKind, "bytes_per_run", recording):
-        capacity.Plan(3, ("both", "plan"), 10, 1, settings.agent_settings()).peak_bytes()
+    monkeypatch.setattr(kinds.AgentKind, "bytes_per_run", recording)
+    capacity.Plan(3, ("both", "plan"), 10, 1, settings.agent_settings()).peak_bytes()
     assert ("q-network", {"bounded_target": False}) in seen and ("corridor-planner", {}) in seen
 
 
