@@ -2,6 +2,7 @@
 
     .venv/bin/python bench/lift_pretrained_vs_fresh.py [--per-class 20] [--workers 2] [--classes turned,bent]
                                                        [--agent-kind corridor-planner] [--out results.json]
+                                                       [--tips 11-19]
 
 For each tip class (`drivers/simulated/tip_classes.py`: turned, mirrored, bent, steep, shallow, weak,
 strong, and plain, the built-in tip itself) it draws `--per-class` tips from the class's family, tip i with
@@ -13,7 +14,9 @@ and one torch thread each). It prints a line per experiment, then per class and 
 (a failure counts as 150) and median n [Q1-Q3] of the successes; `--out` also writes every experiment
 (its class, agent, tip and n) as JSON. `--per-class 3` is a smoke test of a few minutes. `--agent-kind` picks
 the kind of agent (`lift --agent-kind`; the paper's Q-agent by default): its shipped pretrained agent is the P,
-a fresh one of that kind the R ($NANOFAB_PRETRAINED points the P elsewhere, as for `lift`).
+a fresh one of that kind the R ($NANOFAB_PRETRAINED points the P elsewhere, as for `lift`). `--tips FROM-TO`
+runs only tips FROM..TO (both included) of each class instead of 0..per-class-1, so that a long class can be
+measured in parts: tip i is the same tip, with the same seeds, whichever part it is run in.
 """
 
 from __future__ import annotations
@@ -87,6 +90,19 @@ def _classes(text: str) -> list[str]:
     return names
 
 
+def _tip_range(text: str) -> range:
+    """`FROM-TO` (both included, FROM <= TO, both >= 0) as a range of tip indices."""
+    first, sep, last = text.partition("-")
+    try:
+        span = range(int(first), int(last) + 1) if sep else None
+    except ValueError:
+        span = None
+    if span is None or span.start < 0 or len(span) < 1:
+        raise argparse.ArgumentTypeError(f"--tips takes FROM-TO, two tip numbers with FROM <= TO (such as 11-19), "
+                                         f"got {text!r}")
+    return span
+
+
 def _kind_names() -> list[str]:
     from nanofab_cli.agent import kinds
 
@@ -102,14 +118,17 @@ def main() -> None:
     parser.add_argument("--agent-kind", choices=_kind_names(), default=None,
                         help="the kind of agent, as lift --agent-kind (default: the paper's Q-agent)")
     parser.add_argument("--out", type=Path, help="also write every experiment as JSON to this file")
+    parser.add_argument("--tips", type=_tip_range, default=None, metavar="FROM-TO",
+                        help="only tips FROM..TO of each class, both included (default 0..per-class-1)")
     args = parser.parse_args()
     if args.per_class < 1 or args.workers < 1:
         parser.error("--per-class and --workers must be at least 1")
+    tip_numbers = args.tips if args.tips is not None else range(args.per_class)
 
     started = time.perf_counter()
     with Pool(args.workers) as pool:
         tips = {(name, i): (tip, record) for name, i, tip, record in
-                pool.imap(draw, [(name, i) for name in args.classes for i in range(args.per_class)])}
+                pool.imap(draw, [(name, i) for name in args.classes for i in tip_numbers])}
         print(f"{len(tips)} tips drawn (seed {TIP_SEED}) in {time.perf_counter() - started:.0f} s", flush=True)
         jobs = [(name, i, tips[(name, i)][0], origin, args.agent_kind) for name, i in tips for origin in AGENTS]
         ns: dict[tuple[str, int, str], int | None] = {}
@@ -124,7 +143,7 @@ def main() -> None:
     print(f"{'tip class':<10} {'agent':<11} {'successes':>9} {'mean n':>7} {'median n [Q1-Q3]':>18}")
     for name in args.classes:
         for origin in AGENTS:
-            figures = group_figures([ns[(name, i, origin)] for i in range(args.per_class)])
+            figures = group_figures([ns[(name, i, origin)] for i in tip_numbers])
             rows.append({"tip_class": name, "agent": origin, **figures})
             median = ("-" if figures["median_n"] is None
                       else f"{figures['median_n']:g} [{figures['q1']:g}-{figures['q3']:g}]")
@@ -133,7 +152,8 @@ def main() -> None:
     if args.out:
         experiments = [{"tip_class": name, "tip": i, "agent": origin, "n": ns[(name, i, origin)],
                         "factors": tips[(name, i)][1]} for name, i in tips for origin in AGENTS]
-        args.out.write_text(json.dumps({"tip_seed": TIP_SEED, "per_class": args.per_class, "wall_time_s": wall,
+        args.out.write_text(json.dumps({"tip_seed": TIP_SEED, "per_class": len(tip_numbers),
+                                        "tips": [tip_numbers.start, tip_numbers.stop - 1], "wall_time_s": wall,
                                         "agent_kind": args.agent_kind,
                                         "thresholds": tip_classes.describe_thresholds(), "rows": rows,
                                         "experiments": experiments}, indent=1))
