@@ -12,7 +12,12 @@ nothing learned by gradient:
    moves with a heading, a turn rate and a lateral speed that wander, its radius wanders and now and then
    is drawn anew (a band where the corridor narrows), and at each layer it is weighted by how well it
    explains the evidence there (each held position inside, each rupture outside, through a soft edge of
-   width `edge`; distances are measured across the corridor's tilted axis, `_tube_distance`). Evidence counts less the older it is (`memory` per episode), because the
+   width `edge`; distances are measured across the corridor's tilted axis, `_tube_distance`). Above
+   `radial_from` (5 Å) a corridor keeps its direction from the bonding point instead (its polar angle and
+   azimuth wander slowly, the azimuth at the turn rate, as a bent tip's does), and it is as narrow as the
+   upper band's opening: there a rupture excludes the corridors whose axis passes near it, so the next draw
+   tries another direction, while a held position, which the wide middle of the corridor says little
+   about, is not weighed (the plan still trusts it). Evidence counts less the older it is (`memory` per episode), because the
    apex can change; what a pretrained memory knew of another tip counts `inherited_weight` as much at first,
    and fades with this tip's episodes.
 2. **Exploration by sampling** (Thompson sampling). Before each episode one corridor is drawn from the
@@ -189,11 +194,23 @@ class CorridorPlanner:
         parents[0] = torch.arange(m)
         identity = torch.arange(m).expand(runs, m)
         limit = lattice.LATERAL_STEP_ANGSTROM
+        radial_layer = round(cfg.radial_from / lattice.Z_STEP_ANGSTROM)
+        polar = azimuth = polar_rate = None
         for k in range(1, LAYERS + 1):
+            radial = k > radial_layer
             turn_rate = turn_rate + cfg.turn_rate_noise * torch.randn(runs, m, generator=g)
             heading = heading + turn_rate + cfg.heading_noise * torch.randn(runs, m, generator=g)
             speed = (speed + cfg.speed_noise * torch.randn(runs, m, generator=g)).clamp(0.0, limit)
             velocity = torch.stack([speed * torch.cos(heading), speed * torch.sin(heading)], dim=-1)
+            if k == radial_layer + 1:
+                polar, azimuth, polar_rate = _direction_guesses(centre, (k - 1) * lattice.Z_STEP_ANGSTROM, cfg, g)
+            if radial:
+                # The centre keeps its direction from the bonding point; its angles wander at their rates.
+                polar = polar + polar_rate + cfg.direction_noise * torch.randn(runs, m, generator=g)
+                azimuth = azimuth + turn_rate + cfg.direction_noise * torch.randn(runs, m, generator=g)
+                lateral = (k * lattice.Z_STEP_ANGSTROM) * torch.tan(polar.clamp(0.0, _STEEPEST_POLAR))
+                target = lateral.unsqueeze(-1) * torch.stack([torch.cos(azimuth), torch.sin(azimuth)], dim=-1)
+                velocity = target - centre
             l1 = velocity.abs().sum(dim=-1, keepdim=True)
             velocity = velocity * torch.clamp(limit / l1.clamp(min=1e-9), max=1.0)
             centre = centre + velocity
@@ -201,12 +218,16 @@ class CorridorPlanner:
             jump = torch.rand(runs, m, generator=g) < cfg.radius_jump
             fresh = math.log(cfg.radius) + cfg.radius_spread * torch.randn(runs, m, generator=g)
             log_radius = torch.where(jump, fresh, log_radius)
+            if radial:
+                log_radius = torch.full_like(log_radius, math.log(cfg.band_radius))
             here = outcome[:, :, k]
             if bool(here.any()):
                 radius = log_radius.exp()
                 d = _tube_distance(position[:, :, k], centre, velocity)  # (runs, m, rows)
                 margin = (radius.unsqueeze(-1) - d) / cfg.edge  # > 0 inside
                 sign = here.float().unsqueeze(1)  # +1 held, -1 ruptured, 0 none
+                if radial:  # between the bands a held position says little of where the axis is
+                    sign = sign.clamp(max=0.0)
                 log_weight = log_weight + (torch.nn.functional.logsigmoid(sign * margin)
                                            * (sign != 0) * weight.unsqueeze(1)).sum(dim=-1)
             parent = identity
@@ -220,6 +241,8 @@ class CorridorPlanner:
                 centre = centre.gather(1, parent.unsqueeze(-1).expand(-1, -1, 2))
                 heading, turn_rate, speed = heading.gather(1, parent), turn_rate.gather(1, parent), speed.gather(1, parent)
                 log_radius = log_radius.gather(1, parent)
+                if radial:
+                    polar, azimuth, polar_rate = polar.gather(1, parent), azimuth.gather(1, parent), polar_rate.gather(1, parent)
                 log_weight = torch.where(resample.unsqueeze(1), torch.zeros_like(log_weight), log_weight)
             parents[k] = parent
             states[k] = torch.cat([centre, log_radius.exp().unsqueeze(-1)], dim=-1)
@@ -352,6 +375,23 @@ def _tube_distance(points: torch.Tensor, centre: torch.Tensor, velocity: torch.T
     across2 = (offset * offset).sum(-1) - along * along
     tilt2 = 1.0 / (1.0 + (speed / lattice.Z_STEP_ANGSTROM) ** 2)  # cos^2 of the axis's angle from vertical
     return (across2.clamp(min=0) + along * along * tilt2).sqrt()
+
+
+_STEEPEST_POLAR = 1.45
+"""The largest polar angle (radians, about 83 degrees from the vertical) a corridor's direction may take."""
+
+
+def _direction_guesses(centre: torch.Tensor, z: float, cfg: PlannerConfig, g: torch.Generator):
+    """Each particle's direction from the bonding point as it leaves for the upper band: polar angle, azimuth and
+    the polar angle's rate (runs, m). Where its centre pointed at height z, each angle spread by direction_spread
+    (the azimuth's by the same distance on the sphere, so by more near the vertical)."""
+    runs, m = centre.shape[:2]
+    polar = torch.atan2(centre.norm(dim=-1), torch.tensor(z))
+    azimuth = torch.atan2(centre[..., 1], centre[..., 0])
+    polar_rate = cfg.polar_rate_spread * torch.randn(runs, m, generator=g)
+    polar = polar + cfg.direction_spread * torch.randn(runs, m, generator=g)
+    azimuth = azimuth + cfg.direction_spread * torch.randn(runs, m, generator=g) / torch.sin(polar).clamp(min=0.2)
+    return polar, azimuth, polar_rate
 
 
 def _systematic(w: torch.Tensor, g: torch.Generator) -> torch.Tensor:

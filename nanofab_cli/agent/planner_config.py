@@ -55,6 +55,22 @@ class PlannerConfig:
     inherited_weight: float = 0.3
     """The weight of a pretrained memory's evidence, which came from another tip, when it is handed over; it
     fades by `memory` with each episode of the new tip."""
+    radial_from: float = 5.0
+    """Above this height (Å) a corridor keeps its direction from the bonding point: its polar and azimuthal
+    angles wander slowly instead of its heading and speed. The molecule is peeled about its anchor, so beyond
+    the bonding region the path leaves it in one direction (paper Fig. 2A); 14 or more: never."""
+    direction_spread: float = 0.12
+    """How far a corridor's direction may differ from where its centre pointed at `radial_from` (standard
+    deviation, radians): the spread of the guesses where it crosses the upper band."""
+    polar_rate_spread: float = 0.002
+    """Its polar angle's rate of change above `radial_from` (standard deviation, radians per layer); its
+    azimuth turns at its turn rate (`turn_rate_spread`), as a bent tip's does."""
+    direction_noise: float = 0.003
+    """How much each angle may change per layer besides its rate (standard deviation, radians)."""
+    band_radius: float = 1.2
+    """A corridor's radius above `radial_from` (Å). There a rupture means the path missed the narrow band's
+    opening, so it excludes the corridors whose axis passes within this radius of it; a held position says
+    little (the corridor is wide between the bands) and is not weighed in the belief, only trusted in the plan."""
     window: int = 10
     """The plan covers positions this many lattice steps from the drawn centre in x and in y."""
     centre_pull: float = 0.05
@@ -72,7 +88,8 @@ class PlannerConfig:
         if not isinstance(self.window, int) or not 1 <= self.window <= 100:
             raise ValueError(f"window must be a whole number from 1 to 100, found {self.window}")
         for name in ("start_speed", "speed_noise", "heading_noise", "turn_rate_spread", "turn_rate_noise", "radius",
-                     "radius_spread", "radius_noise", "edge", "centre_pull"):
+                     "radius_spread", "radius_noise", "edge", "centre_pull", "radial_from", "direction_spread",
+                     "polar_rate_spread", "direction_noise", "band_radius"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and 0 < value < 1e3):
                 raise ValueError(f"{name} must be a positive number below 1000, found {value}")
@@ -100,7 +117,7 @@ def bytes_per_run(variant: str, max_episodes: int, options: Mapping[str, Any] | 
     config = config_with(options)
     layers = LAYERS + 1
     evidence = max_episodes * layers * (2 * 2 + 1) + max_episodes * 8
-    filtering = layers * config.particles * (3 * 4 + 8) + 4 * config.particles * max_episodes * 4
+    filtering = layers * config.particles * (3 * 4 + 8) + 4 * config.particles * (max_episodes + 3) * 4
     size = 2 * config.window + 1
     planning = layers * size * size * (4 * 6 + 8 * 2) + 5 * size * size * 8 * 4
     return evidence + filtering + planning

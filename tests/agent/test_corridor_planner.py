@@ -106,6 +106,80 @@ def test_the_drawn_corridor_explains_the_evidence():
     assert float(centre[0]) > 0 and float(centre[1]) < 0
 
 
+def _radial_path(layers, polar=math.radians(47.0), azimuth=math.radians(-135.0)):
+    """Lateral lattice indices (layers + 1, 2) of a path leaving the bonding point in one direction, as near as the
+    lattice lets it (z = 0.1 Å a layer, a lateral step 0.3 Å)."""
+    z = torch.arange(layers + 1, dtype=torch.float64) * 0.1
+    lateral = z * math.tan(polar)
+    return torch.stack([torch.round(lateral * math.cos(azimuth) / 0.3),
+                        torch.round(lateral * math.sin(azimuth) / 0.3)], dim=1).to(torch.int16)
+
+
+def _with_path(agent, path, held_to, ruptured_at=None):
+    """Give the (one-run) agent one episode of evidence along `path`: held to layer held_to, then a rupture."""
+    agent.trail = torch.zeros(1, 1, LAYERS + 1, 2, dtype=torch.int16)
+    agent.trail[0, 0, : len(path)] = path
+    agent.outcome = torch.zeros(1, 1, LAYERS + 1, dtype=torch.int8)
+    agent.outcome[0, 0, 1: held_to + 1] = HELD
+    if ruptured_at is not None:
+        agent.outcome[0, 0, ruptured_at] = RUPTURED
+    agent.recorded = torch.tensor([[0]])
+    agent.episodes = torch.tensor([1])
+
+
+def _direction(centre, layer):
+    x, y = float(centre[layer, 0]), float(centre[layer, 1])
+    return math.atan2(math.hypot(x, y), layer * 0.1), math.atan2(y, x)
+
+
+def test_above_the_bonding_region_a_drawn_corridor_keeps_its_direction_from_the_bonding_point():
+    calm = {"turn_rate_spread": 1e-6, "turn_rate_noise": 1e-6, "polar_rate_spread": 1e-6, "direction_noise": 1e-6,
+            "direction_spread": 1e-6}
+    radial = small(runs=1, **calm)
+    by_heading = small(runs=1, radial_from=20.0, **calm)  # never: heading and speed wander all the way up
+    for agent in (radial, by_heading):
+        _with_path(agent, _radial_path(50), held_to=50)
+        agent.train()
+    start = _direction(radial.corridor[0], 51)
+    for layer in (80, 110, LAYERS):
+        polar, azimuth = _direction(radial.corridor[0], layer)
+        assert abs(polar - start[0]) < 0.02 and abs(azimuth - start[1]) < 0.02
+    # The heading-and-speed corridor's lateral speed wanders, so its polar angle does not stay put.
+    polar_changes = [abs(_direction(by_heading.corridor[0], layer)[0] - _direction(by_heading.corridor[0], 51)[0])
+                     for layer in (80, 110, LAYERS)]
+    assert max(polar_changes) > 0.02
+
+
+def test_above_the_bonding_region_a_rupture_turns_the_draws_away_and_a_held_position_does_not_pin_them():
+    path = _radial_path(LAYERS)
+    rupture = torch.tensor([float(path[120, 0]) * 0.3, float(path[120, 1]) * 0.3])
+
+    def near_rupture(ruptured_at):
+        agent = small(runs=1, particles=256)
+        _with_path(agent, path, held_to=119, ruptured_at=ruptured_at)
+        near = 0
+        for seed in range(24):
+            agent.reseed(seed)
+            agent.train()
+            near += float((agent.corridor[0, 120, :2] - rupture).norm()) < PlannerConfig().band_radius
+        return near
+
+    assert near_rupture(ruptured_at=120) <= near_rupture(ruptured_at=None) / 3
+
+    # Held positions above radial_from (5 Å, layer 50) do not move the belief: the same draws with or without them.
+    drawn = []
+    for held_to in (60, 119):
+        agent = small(runs=1, seed=4)
+        _with_path(agent, path, held_to=held_to)
+        agent.train()
+        drawn.append(agent.corridor.clone())
+    assert torch.equal(drawn[0], drawn[1])
+    below = small(runs=1, seed=4)
+    _with_path(below, path, held_to=40)
+    below.train()
+    assert not torch.equal(below.corridor, drawn[0])  # held positions below it do
+
+
 def test_it_lifts_on_the_built_in_tip_in_fewer_episodes_than_the_papers_agent_needs_at_the_median():
     # The paper's `both` needs a median of 21 episodes on this tip (README); 4 runs of 30 episodes here.
     result = simulate_variant("plan", TipBatch.of(SimulatedTip(), 4), max_episodes=30, seed=3)
