@@ -310,7 +310,9 @@ class CorridorPlanner:
         held_w, rupture_w = _evidence_on_cells(self.trail, self.outcome, weight, cells)
         p = held_w * cfg.held_trust + (1 - held_w) * p
         p = rupture_w * (1 - cfg.rupture_trust) + (1 - rupture_w) * p
-        log_p = torch.log(p.clamp(min=1e-6)) - cfg.centre_pull * (d / radius[:, :, None, None]) ** 2
+        above = torch.arange(layers) > round(cfg.radial_from / lattice.Z_STEP_ANGSTROM)
+        pull = torch.where(above, cfg.centre_pull, cfg.lower_centre_pull).view(1, layers, 1, 1)
+        log_p = torch.log(p.clamp(min=1e-6)) - pull * (d / radius[:, :, None, None]) ** 2
         return log_p
 
     # -- batch membership and persistence ----------------------------------------------------------

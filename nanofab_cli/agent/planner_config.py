@@ -74,7 +74,11 @@ class PlannerConfig:
     window: int = 10
     """The plan covers positions this many lattice steps from the drawn centre in x and in y."""
     centre_pull: float = 0.05
-    """What the plan pays per layer for a position one radius from the drawn centre (it follows the centre)."""
+    """What the plan pays per layer above `radial_from` for a position one radius from the drawn centre (it follows
+    the centre)."""
+    lower_centre_pull: float = 0.005
+    """The centre pull below `radial_from`: weaker, so that a run that has found its way through the lower band
+    keeps to the held path through it rather than to the drawn centre beside it."""
     model_trust: float = 0.995
     """How sure the drawn corridor alone can make the plan that the bond holds, deep inside it."""
     held_trust: float = 0.9999
@@ -88,7 +92,7 @@ class PlannerConfig:
         if not isinstance(self.window, int) or not 1 <= self.window <= 100:
             raise ValueError(f"window must be a whole number from 1 to 100, found {self.window}")
         for name in ("start_speed", "speed_noise", "heading_noise", "turn_rate_spread", "turn_rate_noise", "radius",
-                     "radius_spread", "radius_noise", "edge", "centre_pull", "radial_from", "direction_spread",
+                     "radius_spread", "radius_noise", "edge", "centre_pull", "lower_centre_pull", "radial_from", "direction_spread",
                      "polar_rate_spread", "direction_noise", "band_radius"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and 0 < value < 1e3):
