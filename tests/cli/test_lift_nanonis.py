@@ -29,7 +29,7 @@ from tests.cli.nanonis_lab import (
 )
 
 TIP = "D"
-RUN_TIMEOUT_S = 60
+RUN_TIMEOUT_S = 180  # a guard against a hang, not a timing: on 2 loaded cores a lift has taken over 60 s
 SET_COMMANDS = ("FolMe.XYPosSet", "FolMe.SpeedSet", "ZCtrl.ZPosSet", "ZCtrl.OnOffSet", "ZCtrl.Withdraw")
 
 

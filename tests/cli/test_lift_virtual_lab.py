@@ -31,7 +31,7 @@ from tests.cli.lab import (
 )
 
 TIP = "D"
-RUN_TIMEOUT_S = 60
+RUN_TIMEOUT_S = 180  # a guard against a hang, not a timing: on 2 loaded cores a lift has taken over 60 s
 
 
 def lift_args(station, profiles, *extra):
