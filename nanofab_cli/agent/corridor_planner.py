@@ -194,7 +194,7 @@ class CorridorPlanner:
         parents[0] = torch.arange(m)
         identity = torch.arange(m).expand(runs, m)
         limit = lattice.LATERAL_STEP_ANGSTROM
-        radial_layer = round(cfg.radial_from / lattice.Z_STEP_ANGSTROM)
+        radial_layer = cfg.radial_layer
         polar = azimuth = polar_rate = None
         for k in range(1, LAYERS + 1):
             radial = k > radial_layer
@@ -310,7 +310,7 @@ class CorridorPlanner:
         held_w, rupture_w = _evidence_on_cells(self.trail, self.outcome, weight, cells)
         p = held_w * cfg.held_trust + (1 - held_w) * p
         p = rupture_w * (1 - cfg.rupture_trust) + (1 - rupture_w) * p
-        above = torch.arange(layers) > round(cfg.radial_from / lattice.Z_STEP_ANGSTROM)
+        above = torch.arange(layers) > cfg.radial_layer
         pull = torch.where(above, cfg.centre_pull, cfg.lower_centre_pull).view(1, layers, 1, 1)
         log_p = torch.log(p.clamp(min=1e-6)) - pull * (d / radius[:, :, None, None]) ** 2
         return log_p

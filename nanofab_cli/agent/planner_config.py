@@ -9,7 +9,7 @@ from __future__ import annotations
 from dataclasses import dataclass, fields, replace
 from typing import Any, Mapping
 
-from drivers.task import SUCCESS_Z_INDEX
+from drivers.task import SUCCESS_Z_INDEX, Z_STEP_ANGSTROM
 
 LAYERS = SUCCESS_Z_INDEX
 """Lattice z layers from the origin (layer 0) to the success height (layer LAYERS): every action climbs one."""
@@ -92,8 +92,8 @@ class PlannerConfig:
         if not isinstance(self.window, int) or not 1 <= self.window <= 100:
             raise ValueError(f"window must be a whole number from 1 to 100, found {self.window}")
         for name in ("start_speed", "speed_noise", "heading_noise", "turn_rate_spread", "turn_rate_noise", "radius",
-                     "radius_spread", "radius_noise", "edge", "centre_pull", "lower_centre_pull", "radial_from", "direction_spread",
-                     "polar_rate_spread", "direction_noise", "band_radius"):
+                     "radius_spread", "radius_noise", "edge", "centre_pull", "lower_centre_pull", "radial_from",
+                     "direction_spread", "polar_rate_spread", "direction_noise", "band_radius"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and 0 < value < 1e3):
                 raise ValueError(f"{name} must be a positive number below 1000, found {value}")
@@ -101,6 +101,11 @@ class PlannerConfig:
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and 0 < value <= 1):
                 raise ValueError(f"{name} must lie in (0, 1], found {value}")
+
+    @property
+    def radial_layer(self) -> int:
+        """The lattice layer of `radial_from`: above it the belief keeps a direction and the plan pulls harder."""
+        return round(self.radial_from / Z_STEP_ANGSTROM)
 
 
 def config_with(options: Mapping[str, Any] | None) -> PlannerConfig:
@@ -121,7 +126,8 @@ def bytes_per_run(variant: str, max_episodes: int, options: Mapping[str, Any] | 
     config = config_with(options)
     layers = LAYERS + 1
     evidence = max_episodes * layers * (2 * 2 + 1) + max_episodes * 8
-    filtering = layers * config.particles * (3 * 4 + 8) + 4 * config.particles * (max_episodes + 3) * 4
+    filtering = layers * config.particles * (3 * 4 + 8) + 4 * config.particles * max_episodes * 4
+    direction = 3 * config.particles * 4  # above radial_from: each particle's polar angle, azimuth and polar rate
     size = 2 * config.window + 1
     planning = layers * size * size * (4 * 6 + 8 * 2) + 5 * size * size * 8 * 4
-    return evidence + filtering + planning
+    return evidence + filtering + direction + planning

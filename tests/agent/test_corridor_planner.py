@@ -117,7 +117,7 @@ def test_the_drawn_corridor_explains_the_evidence():
     held = agent.outcome[0] == HELD
     # Held positions are weighed up to radial_from (layer 50); above it the draws search among the directions
     # the ruptures have not excluded.
-    reached = min(int(held.any(dim=0).nonzero().max()), round(PlannerConfig().radial_from / 0.1))
+    reached = min(int(held.any(dim=0).nonzero().max()), PlannerConfig().radial_layer)
     centre = agent.corridor[0, reached, :2]
     assert float(centre[0]) > 0 and float(centre[1]) < 0
 
