@@ -16,7 +16,8 @@ and one torch thread each). It prints a line per experiment, then per class and 
 the kind of agent (`lift --agent-kind`; the paper's Q-agent by default): its shipped pretrained agent is the P,
 a fresh one of that kind the R ($NANOFAB_PRETRAINED points the P elsewhere, as for `lift`). `--tips FROM-TO`
 runs only tips FROM..TO (both included) of each class instead of 0..per-class-1, so that a long class can be
-measured in parts: tip i is the same tip, with the same seeds, whichever part it is run in.
+measured in parts: tip i is the same tip, with the same seeds, whichever part it is run in (with `--per-class`
+as well it is refused: a range already says how many tips).
 """
 
 from __future__ import annotations
@@ -109,9 +110,27 @@ def _kind_names() -> list[str]:
     return list(kinds.KINDS)
 
 
+DEFAULT_PER_CLASS = 20
+
+
+def tip_numbers_of(per_class: int | None, tips: range | None) -> range:
+    """The tip numbers to run in each class: 0..per_class-1, or the range of --tips; both at once is refused
+    (a range of tips already says how many there are)."""
+    if per_class is not None and tips is not None:
+        raise ValueError(f"give --per-class or --tips, not both (--tips {tips.start}-{tips.stop - 1} runs "
+                         f"{len(tips)} tips of each class)")
+    if tips is not None:
+        return tips
+    per_class = DEFAULT_PER_CLASS if per_class is None else per_class
+    if per_class < 1:
+        raise ValueError(f"--per-class must be at least 1, found {per_class}")
+    return range(per_class)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--per-class", type=int, default=20, help="experiments per class and agent (default 20)")
+    parser.add_argument("--per-class", type=int, default=None,
+                        help=f"experiments per class and agent (default {DEFAULT_PER_CLASS}; not with --tips)")
     parser.add_argument("--workers", type=int, default=2, help="experiments at a time, one process each (default 2)")
     parser.add_argument("--classes", type=_classes, default=list(tip_classes.CLASS_NAMES),
                         help=f"comma-separated tip classes (default all: {','.join(tip_classes.CLASS_NAMES)})")
@@ -121,9 +140,12 @@ def main() -> None:
     parser.add_argument("--tips", type=_tip_range, default=None, metavar="FROM-TO",
                         help="only tips FROM..TO of each class, both included (default 0..per-class-1)")
     args = parser.parse_args()
-    if args.per_class < 1 or args.workers < 1:
-        parser.error("--per-class and --workers must be at least 1")
-    tip_numbers = args.tips if args.tips is not None else range(args.per_class)
+    if args.workers < 1:
+        parser.error("--workers must be at least 1")
+    try:
+        tip_numbers = tip_numbers_of(args.per_class, args.tips)
+    except ValueError as exc:
+        parser.error(str(exc))
 
     started = time.perf_counter()
     with Pool(args.workers) as pool:

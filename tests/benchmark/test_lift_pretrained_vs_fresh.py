@@ -23,6 +23,19 @@ def test_a_tip_range_that_is_not_from_to_is_refused_with_the_form_it_takes(text)
         bench._tip_range(text)
 
 
+def test_the_tips_run_are_per_class_from_zero_or_the_range_given():
+    assert bench.tip_numbers_of(None, None) == range(bench.DEFAULT_PER_CLASS)
+    assert bench.tip_numbers_of(3, None) == range(3)
+    assert bench.tip_numbers_of(None, range(11, 20)) == range(11, 20)
+
+
+def test_per_class_and_a_range_of_tips_together_are_refused_rather_than_one_silently_winning():
+    with pytest.raises(ValueError, match="not both"):
+        bench.tip_numbers_of(20, range(11, 20))
+    with pytest.raises(ValueError, match="at least 1"):
+        bench.tip_numbers_of(0, None)
+
+
 def test_tip_i_of_a_class_is_the_same_tip_in_whichever_part_it_is_drawn():
     # the parts of a class run in different processes: a tip depends on its class and number only
     first = bench.draw(("bent", 12))
