@@ -81,6 +81,14 @@ class AgentKind:
         """The agent whose state_dict `state` is (a tip's memory, a pretrained agent)."""
         return self.agent_type().from_state_dict(state)
 
+    def defaults_taken(self, state: dict[str, Any]) -> dict[str, Any]:
+        """The settings that `state`'s configuration lacks (saved before they existed), with the defaults the
+        agent rebuilt from it takes for them (imported now: it loads torch)."""
+        arrays = self.arrays()
+        saved = arrays.config(state)
+        rebuilt = arrays.config(self.from_state(state).state_dict())
+        return {name: value for name, value in rebuilt.items() if name not in saved}
+
     def arrays(self) -> ProfileArrays:
         """Its arrays in a tip's profile (imported now)."""
         return _resolve(self.profile_arrays)

@@ -171,6 +171,11 @@ def open_tip(request: LiftRequest) -> OpenedTip:
                 notes.append(f"tip {request.tip}: new memory from the {origin} {memory.agent_kind} agent")
         else:
             memory = existing
+            taken = kinds.get(memory.agent_kind).defaults_taken(memory.agent_state)
+            if taken:
+                settings = ", ".join(f"{name} = {value}" for name, value in taken.items())
+                notes.append(f"tip {request.tip}: its {memory.agent_kind} agent was saved before these settings "
+                             f"existed; it goes on with their defaults: {settings}")
         running = memory.experiment_in_progress
         if running is not None:
             done = sum(1 for e in memory.episodes if e["experiment"] == running["number"])

@@ -188,3 +188,15 @@ def test_a_kind_is_given_only_its_own_settings_and_only_those_given():
     assert kinds.get("corridor-planner").options_of(settings) == {}
     # None is "not given": the variant keeps its own default rather than being told one
     assert kinds.get("q-network").options_of({"bounded_target": None}) == {}
+
+
+@pytest.mark.parametrize("name", list(kinds.KINDS))
+def test_the_settings_a_saved_agent_lacks_are_named_with_the_defaults_its_rebuilt_agent_takes(name):
+    kind = kinds.get(name)
+    arrays = kind.arrays()
+    state = kind.create(runs=1, seed=0).state_dict()
+    assert kind.defaults_taken(state) == {}
+    full = arrays.config(state)
+    dropped = sorted(full)[:2]
+    older = dict(state, config={key: value for key, value in full.items() if key not in dropped})
+    assert kind.defaults_taken(older) == {key: full[key] for key in dropped}

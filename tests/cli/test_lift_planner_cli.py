@@ -64,3 +64,19 @@ def test_killed_mid_episode_the_planners_evidence_is_intact_and_the_lift_resumes
     after = store.load()
     assert after.episodes[:done] == saved.episodes
     assert (after.agent_state["outcome"][0] != 0).sum(dim=1).tolist() == [e["steps"] for e in after.episodes]
+
+
+def test_a_tip_saved_before_a_setting_existed_is_told_which_defaults_it_goes_on_with(tmp_path):
+    first = nanofab("lift", "--tip", "O", "--agent-kind", "corridor-planner", "--profiles", str(tmp_path),
+                    "--seed", "2", "--max-episodes", "1")
+    assert first.returncode in (0, 1), first.stderr
+    meta = TipStore.for_tip(tmp_path, "O").current_generation() / "meta.yaml"
+    lines = meta.read_text().splitlines(keepends=True)
+    meta.write_text("".join(line for line in lines if not line.strip().startswith("band_radius:")))
+    again = nanofab("lift", "--tip", "O", "--profiles", str(tmp_path), "--seed", "2", "--max-episodes", "1")
+    assert again.returncode in (0, 1), again.stderr
+    assert ("tip O: its corridor-planner agent was saved before these settings existed; it goes on with their "
+            "defaults: band_radius = 1.2") in again.stdout
+    # once it has saved an episode its profile records every setting, and the line is not repeated
+    third = nanofab("lift", "--tip", "O", "--profiles", str(tmp_path), "--seed", "2", "--max-episodes", "1")
+    assert "saved before these settings existed" not in third.stdout
