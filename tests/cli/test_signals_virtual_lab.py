@@ -19,9 +19,8 @@ import pytest
 
 from drivers.signals import describe
 from tests.cli.lab import assert_within_envelope, output_history, outputs, running_lab, write_station
-from tests.cli.test_lift_virtual_lab import TIP, assert_profile_whole, lift, lift_args, steps_logged
+from tests.cli.test_lift_virtual_lab import RUN_TIMEOUT_S, TIP, assert_profile_whole, lift, lift_args, steps_logged
 
-RUN_TIMEOUT_S = 180  # a guard against a hang, not a timing: on 2 loaded cores a lift has taken over 60 s
 PROMPT = "resume, discard or quit?"
 
 
