@@ -1,35 +1,39 @@
-"""The corridor planner (kind `corridor-planner`): believe in a corridor, sample one, plan a lattice path along it.
+"""The corridor planner (kind `corridor-planner`): believe in a corridor, choose one, plan a lattice path along it.
 
 The paper's state is the tip's Cartesian position and its transitions are known ("Exploiting the
 Cartesian state description"), so everything an episode shows is exact: every position the tip passed
 held the bond, and the position where it ruptured did not. This agent keeps exactly that evidence and
 nothing learned by gradient:
 
-1. **Belief.** The bond holds inside a corridor: at each height z the positions within a radius rho(z)
-   of a centre c(z), and the centre rises from the bonding point and turns smoothly (paper Fig. 2A: a
-   tube around a reference trajectory). A population of such corridors (particles) is filtered layer by
-   layer up the lattice (each z layer is 0.1 Å higher, every action climbs one): each particle's centre
-   moves with a heading, a turn rate and a lateral speed that wander, its radius wanders and now and then
-   is drawn anew (a band where the corridor narrows), and at each layer it is weighted by how well it
-   explains the evidence there (each held position inside, each rupture outside, through a soft edge of
-   width `edge`; distances are measured across the corridor's tilted axis, `_tube_distance`). Above
-   `radial_from` (5 Å) a corridor keeps its direction from the bonding point instead (its polar angle and
-   azimuth wander slowly, the azimuth at the turn rate, as a bent tip's does), and it is as narrow as the
-   upper band's opening: there a rupture excludes the corridors whose axis passes near it, so the next draw
-   tries another direction, while a held position, which the wide middle of the corridor says little
-   about, is not weighed (the plan still trusts it). Evidence counts less the older it is (`memory` per episode), because the
-   apex can change; what a pretrained memory knew of another tip counts `inherited_weight` as much at first,
-   and fades with this tip's episodes.
-2. **Exploration by sampling** (Thompson sampling). Before each episode one corridor is drawn from the
-   belief by tracing one particle's ancestry down the layers. Where the evidence is thick the draws
-   agree; above it, where no episode has been, they differ, so the agent tries a new continuation in
-   proportion to its uncertainty instead of walking again into the trap that broke the bond.
+1. **Belief, below `radial_from`** (5 Å). The bond holds inside a corridor: at each height z the positions
+   within a radius rho(z) of a centre c(z), and the centre rises from the bonding point and turns smoothly
+   (paper Fig. 2A: a tube around a reference trajectory). A population of such corridors (particles) is
+   filtered layer by layer up the lattice (each z layer is 0.1 Å higher, every action climbs one): each
+   particle's centre moves with a heading, a turn rate and a lateral speed that wander, its radius wanders
+   and now and then is drawn anew (a band where the corridor narrows), and at each layer it is weighted by
+   how well it explains the evidence there (each held position inside, each rupture outside, through a soft
+   edge of width `edge`; distances are measured across the corridor's tilted axis, `_tube_distance`).
+   Evidence counts less the older it is (`memory` per episode), because the apex can change; what a
+   pretrained memory knew of another tip counts `inherited_weight` as much at first, and fades with this
+   tip's episodes. Before each episode one corridor is drawn from it by tracing one particle's ancestry
+   down the layers (Thompson sampling): where the evidence is thick the draws agree; above it they differ,
+   so the agent tries a new way through the narrow lower band in proportion to its uncertainty.
+2. **Search, above it.** There the corridor keeps its direction from the bonding point (the molecule is
+   peeled about its anchor), its azimuth turning at a steady rate as a bent tip's does, and it is as narrow
+   as the upper band's opening. Which direction is searched, not sampled (`_search_direction`): a grid of
+   candidate directions and turn rates about where the held paths pointed at the top of the bonding region,
+   with a Gaussian prior; a rupture up there excludes the candidates whose axis passes near it, a held
+   position (which the wide middle of the corridor says little about) is not weighed, and the candidate
+   of the greatest posterior is taken. The band lets the path through at one opening, so the most probable
+   directions are tried first and each rupture moves the choice on to the next one not yet excluded;
+   sampling instead spread the probes over the whole prior and tried the same directions again.
 3. **Plan.** Over the lattice layers, a dynamic programme finds from every position of a window around
    the drawn centre the path to the success height with the best chance that the bond holds all the way
    (the drawn corridor's chance at each position, overridden where there is evidence: a recent rupture
    position is avoided, a recent held one trusted). The agent then acts by that plan.
 
-Batched over runs (one leading run dimension, no loop over runs), no I/O; its state is the evidence,
+Batched over runs (one leading run dimension; the direction search takes them 8 at a time to bound its
+memory), no I/O; its state is the evidence,
 the drawn corridor, the episode counts and its random generator (`corridor_profile.py` writes it).
 """
 
@@ -42,8 +46,8 @@ from typing import Any, Mapping
 import torch
 
 from nanofab_cli.agent import lattice
-from nanofab_cli.agent.planner_config import (EMPTY, HELD, INHERITED, LAYERS, RUPTURED, VARIANTS, PlannerConfig,
-                                              config_with)
+from nanofab_cli.agent.planner_config import (ANGLE_STEPS, EMPTY, HELD, INHERITED, LAYERS, RATE_STEPS, RUPTURED,
+                                              VARIANTS, PlannerConfig, config_with, saved_config)
 
 _LATERAL = torch.tensor(lattice.LATERAL_STEP_ANGSTROM)
 _ACTION_LATERAL = lattice.ACTION_STEPS[:, :2]  # (5, 2) lateral lattice step of each action
@@ -175,7 +179,24 @@ class CorridorPlanner:
         return torch.where(self.recorded == EMPTY, torch.tensor(0.0), weight)
 
     def _draw(self) -> None:
-        """Filter the particles up the layers against the evidence and trace one particle's ancestry per run."""
+        """The drawn corridor: below radial_from one particle of the filter, traced down its ancestry (Thompson
+        sampling); above it the most probable direction not yet excluded (`_search_direction`)."""
+        cfg = self.config
+        top = min(cfg.radial_layer, LAYERS)
+        drawn, centre, log_weight = self._filter_below(top)
+        if top < LAYERS:
+            weight = (log_weight - log_weight.max(dim=1, keepdim=True).values).exp()
+            believed = (weight.unsqueeze(-1) * centre).sum(dim=1) / weight.sum(dim=1, keepdim=True)
+            drawn[:, top + 1:, :2] = self._search_direction(drawn[:, top, :2], believed)
+            drawn[:, top + 1:, 2] = cfg.band_radius
+        self.corridor = drawn
+        self._policy = None
+
+    def _filter_below(self, top: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Filter the particles up to layer `top` against the evidence and trace one particle's ancestry per run.
+
+        Returns the drawn corridor (runs, layers + 1, 3), filled up to `top`, and the particles' centres
+        (runs, m, 2) and log weights (runs, m) at `top`."""
         cfg = self.config
         runs, m = self.runs, cfg.particles
         g = self.generator
@@ -188,29 +209,17 @@ class CorridorPlanner:
         centre = torch.zeros(runs, m, 2)
         log_radius = math.log(cfg.radius) + cfg.radius_spread * torch.randn(runs, m, generator=g)
         log_weight = torch.zeros(runs, m)
-        states = torch.empty(LAYERS + 1, runs, m, 3)
-        parents = torch.empty(LAYERS + 1, runs, m, dtype=torch.long)
+        states = torch.empty(top + 1, runs, m, 3)
+        parents = torch.empty(top + 1, runs, m, dtype=torch.long)
         states[0] = torch.cat([centre, log_radius.exp().unsqueeze(-1)], dim=-1)
         parents[0] = torch.arange(m)
         identity = torch.arange(m).expand(runs, m)
         limit = lattice.LATERAL_STEP_ANGSTROM
-        radial_layer = cfg.radial_layer
-        polar = azimuth = polar_rate = None
-        for k in range(1, LAYERS + 1):
-            radial = k > radial_layer
+        for k in range(1, top + 1):
             turn_rate = turn_rate + cfg.turn_rate_noise * torch.randn(runs, m, generator=g)
             heading = heading + turn_rate + cfg.heading_noise * torch.randn(runs, m, generator=g)
             speed = (speed + cfg.speed_noise * torch.randn(runs, m, generator=g)).clamp(0.0, limit)
             velocity = torch.stack([speed * torch.cos(heading), speed * torch.sin(heading)], dim=-1)
-            if k == radial_layer + 1:
-                polar, azimuth, polar_rate = _direction_guesses(centre, (k - 1) * lattice.Z_STEP_ANGSTROM, cfg, g)
-            if radial:
-                # The centre keeps its direction from the bonding point; its angles wander at their rates.
-                polar = polar + polar_rate + cfg.direction_noise * torch.randn(runs, m, generator=g)
-                azimuth = azimuth + turn_rate + cfg.direction_noise * torch.randn(runs, m, generator=g)
-                lateral = (k * lattice.Z_STEP_ANGSTROM) * torch.tan(polar.clamp(0.0, _STEEPEST_POLAR))
-                target = lateral.unsqueeze(-1) * torch.stack([torch.cos(azimuth), torch.sin(azimuth)], dim=-1)
-                velocity = target - centre
             l1 = velocity.abs().sum(dim=-1, keepdim=True)
             velocity = velocity * torch.clamp(limit / l1.clamp(min=1e-9), max=1.0)
             centre = centre + velocity
@@ -218,16 +227,12 @@ class CorridorPlanner:
             jump = torch.rand(runs, m, generator=g) < cfg.radius_jump
             fresh = math.log(cfg.radius) + cfg.radius_spread * torch.randn(runs, m, generator=g)
             log_radius = torch.where(jump, fresh, log_radius)
-            if radial:
-                log_radius = torch.full_like(log_radius, math.log(cfg.band_radius))
             here = outcome[:, :, k]
             if bool(here.any()):
                 radius = log_radius.exp()
                 d = _tube_distance(position[:, :, k], centre, velocity)  # (runs, m, rows)
                 margin = (radius.unsqueeze(-1) - d) / cfg.edge  # > 0 inside
                 sign = here.float().unsqueeze(1)  # +1 held, -1 ruptured, 0 none
-                if radial:  # between the bands a held position says little of where the axis is
-                    sign = sign.clamp(max=0.0)
                 log_weight = log_weight + (torch.nn.functional.logsigmoid(sign * margin)
                                            * (sign != 0) * weight.unsqueeze(1)).sum(dim=-1)
             parent = identity
@@ -241,8 +246,6 @@ class CorridorPlanner:
                 centre = centre.gather(1, parent.unsqueeze(-1).expand(-1, -1, 2))
                 heading, turn_rate, speed = heading.gather(1, parent), turn_rate.gather(1, parent), speed.gather(1, parent)
                 log_radius = log_radius.gather(1, parent)
-                if radial:
-                    polar, azimuth, polar_rate = polar.gather(1, parent), azimuth.gather(1, parent), polar_rate.gather(1, parent)
                 log_weight = torch.where(resample.unsqueeze(1), torch.zeros_like(log_weight), log_weight)
             parents[k] = parent
             states[k] = torch.cat([centre, log_radius.exp().unsqueeze(-1)], dim=-1)
@@ -250,11 +253,61 @@ class CorridorPlanner:
         pick = torch.multinomial(log_weight.exp(), 1, generator=g).squeeze(1)
         rows = torch.arange(runs)
         drawn = torch.empty(runs, LAYERS + 1, 3)
-        for k in range(LAYERS, -1, -1):
+        for k in range(top, -1, -1):
             drawn[:, k] = states[k, rows, pick]
             pick = parents[k, rows, pick]
-        self.corridor = drawn
-        self._policy = None
+        return drawn, centre, log_weight
+
+    def _search_direction(self, start: torch.Tensor, believed: torch.Tensor) -> torch.Tensor:
+        """The corridor's centre above radial_from (runs, LAYERS - radial_layer, 2): the most probable of the
+        directions from the bonding point that no recent rupture up there has excluded.
+
+        Each candidate direction (`_DirectionGrid`) leaves the drawn centre at radial_from (`start`, runs x 2)
+        for its polar angle and an azimuth that turns at its rate, as a bent tip's does. Their prior is centred
+        where the held paths of recent episodes pointed between radial_from / 2 and radial_from (`believed`,
+        the particles' mean there, until a path has got so far), spread by direction_spread in both angles and
+        by turn_rate_spread in the rate. A rupture above radial_from excludes the candidates whose axis passes
+        within band_radius of it, through the soft edge, by the rupture's evidence weight; a held position there
+        says nothing (the corridor is wide between the bands). The candidate of the greatest posterior is
+        chosen, not one drawn from it: the opening is found by trying the most probable directions first, each
+        rupture moving the choice on to the next, as a search for one hidden opening should."""
+        cfg = self.config
+        low, top = cfg.radial_layer // 2, cfg.radial_layer
+        position = self.trail.float() * _LATERAL  # (runs, rows, layers, 2)
+        weight = self.evidence_weight()
+        pointed = _held_direction(position[:, :, low + 1: top + 1], self.outcome[:, :, low + 1: top + 1],
+                                  weight, low + 1)
+        z = top * lattice.Z_STEP_ANGSTROM
+        fallback = torch.cat([believed, torch.full((self.runs, 1), z)], dim=1)
+        pointed = torch.where(torch.isnan(pointed), fallback / fallback.norm(dim=1, keepdim=True), pointed)
+        polar = torch.atan2(pointed[:, :2].norm(dim=1), pointed[:, 2])
+        azimuth = torch.atan2(pointed[:, 1], pointed[:, 0])
+        grid = _DirectionGrid.of(cfg)
+        # Each evidence row's rupture above radial_from: its layer (0: none) and position.
+        layers = torch.arange(LAYERS + 1)
+        ruptured = (self.outcome == RUPTURED) & (layers > top)
+        rupture_layer = (ruptured * layers).amax(dim=-1)  # (runs, rows)
+        rows = weight.shape[1]
+        chosen = torch.empty(self.runs, dtype=torch.long)
+        for first in range(0, self.runs, _SEARCH_CHUNK):
+            part = slice(first, first + _SEARCH_CHUNK)
+            centre, velocity = grid.centres(start[part], polar[part], azimuth[part], top)  # (n, H, U, 2)
+            score = grid.log_prior.expand(centre.shape[0], -1).clone()
+            for lo in range(0, rows, _SEARCH_ROWS):
+                layer = rupture_layer[part, lo: lo + _SEARCH_ROWS]  # (n, r)
+                if not bool((layer > 0).any()):
+                    continue
+                r = layer.shape[1]
+                index = (layer - top - 1).clamp(min=0).view(-1, 1, r, 1).expand(-1, centre.shape[1], r, 2)
+                c, v = centre.gather(2, index), velocity.gather(2, index)  # (n, H, r, 2)
+                point = position[part, lo: lo + _SEARCH_ROWS].gather(2, layer.view(-1, r, 1, 1).expand(-1, r, 1, 2))
+                margin = (cfg.band_radius - _tube_distance_each(point.squeeze(2), c, v)) / cfg.edge  # (n, H, r)
+                evidence = (weight[part, lo: lo + _SEARCH_ROWS] * (layer > 0)).unsqueeze(1)
+                score = score + (torch.nn.functional.logsigmoid(-margin) * evidence).sum(dim=-1)
+            chosen[part] = score.argmax(dim=1)
+        pick = chosen.unsqueeze(1)
+        centre, _ = grid.centres(start, polar, azimuth, top, pick=pick)
+        return centre[:, 0]
 
     def _centre_index(self) -> torch.Tensor:
         """(runs, layers + 1, 2) the drawn centre as the nearest lateral lattice index; the origin at layer 0."""
@@ -348,7 +401,7 @@ class CorridorPlanner:
     @classmethod
     def from_state_dict(cls, state: dict[str, Any]) -> "CorridorPlanner":
         agent = cls.__new__(cls)
-        agent.config = PlannerConfig(**state["config"])
+        agent.config = saved_config(state["config"])
         agent.generator = torch.Generator()
         agent.load_state_dict(state)
         return agent
@@ -383,17 +436,83 @@ _STEEPEST_POLAR = 1.45
 """The largest polar angle (radians, about 83 degrees from the vertical) a corridor's direction may take."""
 
 
-def _direction_guesses(centre: torch.Tensor, z: float, cfg: PlannerConfig, g: torch.Generator):
-    """Each particle's direction from the bonding point as it leaves for the upper band: polar angle, azimuth and
-    the polar angle's rate (runs, m). Where its centre pointed at height z, each angle spread by direction_spread
-    (the azimuth's by the same distance on the sphere, so by more near the vertical)."""
-    runs, m = centre.shape[:2]
-    polar = torch.atan2(centre.norm(dim=-1), torch.tensor(z))
-    azimuth = torch.atan2(centre[..., 1], centre[..., 0])
-    polar_rate = cfg.polar_rate_spread * torch.randn(runs, m, generator=g)
-    polar = polar + cfg.direction_spread * torch.randn(runs, m, generator=g)
-    azimuth = azimuth + cfg.direction_spread * torch.randn(runs, m, generator=g) / torch.sin(polar).clamp(min=0.2)
-    return polar, azimuth, polar_rate
+_SEARCH_CHUNK = 8
+"""Runs whose candidate directions are traced together (8 MB a run at the default settings)."""
+_SEARCH_ROWS = 16
+"""Evidence rows weighed against the candidates at a time (2.5 MB a run at the default settings)."""
+
+
+class _DirectionGrid:
+    """The candidate directions above radial_from: offsets of the polar angle and of the azimuth (as arc on the
+    sphere) from where the held paths pointed, by a third of direction_spread out to 7 such steps either way, and
+    turn rates by a fifth of turn_rate_spread out to 12 such steps either way; with their log prior."""
+
+    def __init__(self, polar: torch.Tensor, arc: torch.Tensor, rate: torch.Tensor, log_prior: torch.Tensor):
+        self.polar, self.arc, self.rate, self.log_prior = polar, arc, rate, log_prior
+
+    @classmethod
+    def of(cls, cfg: PlannerConfig) -> "_DirectionGrid":
+        angle = torch.arange(-ANGLE_STEPS, ANGLE_STEPS + 1, dtype=torch.float32) * (cfg.direction_spread / 3)
+        turn = torch.arange(-RATE_STEPS, RATE_STEPS + 1, dtype=torch.float32) * (cfg.turn_rate_spread / 5)
+        polar, arc, rate = (t.flatten() for t in torch.meshgrid(angle, angle, turn, indexing="ij"))
+        log_prior = (-(polar ** 2 + arc ** 2) / (2 * cfg.direction_spread ** 2)
+                     - rate ** 2 / (2 * cfg.turn_rate_spread ** 2)).unsqueeze(0)
+        return cls(polar, arc, rate, log_prior)
+
+    def centres(self, start: torch.Tensor, polar: torch.Tensor, azimuth: torch.Tensor, top: int,
+                pick: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+        """Each candidate's centre and its move at every layer above `top` ((n, H, LAYERS - top, 2) each), from
+        the centre `start` (n, 2) at `top`, for the held paths' direction (polar, azimuth; (n,) each). Each layer
+        it moves towards its direction at that height, at most one lateral lattice step (in x plus y), as a path
+        can; `pick` (n, K): only those candidates."""
+        offset_polar, arc, rate = self.polar, self.arc, self.rate
+        if pick is not None:
+            offset_polar, arc, rate = offset_polar[pick], arc[pick], rate[pick]
+        else:
+            offset_polar, arc, rate = (t.unsqueeze(0) for t in (offset_polar, arc, rate))
+        tilt = (polar.unsqueeze(1) + offset_polar).clamp(0.0, _STEEPEST_POLAR)
+        heading = azimuth.unsqueeze(1) + arc / torch.sin(tilt).clamp(min=0.2)
+        slope = torch.tan(tilt)
+        limit = lattice.LATERAL_STEP_ANGSTROM
+        centre = start.unsqueeze(1).expand(-1, tilt.shape[1], 2)
+        centres, moves = [], []
+        for k in range(top + 1, LAYERS + 1):
+            turned = heading + rate * (k - top)
+            target = (k * lattice.Z_STEP_ANGSTROM * slope).unsqueeze(-1) * torch.stack([torch.cos(turned),
+                                                                                        torch.sin(turned)], dim=-1)
+            move = target - centre
+            l1 = move.abs().sum(dim=-1, keepdim=True)
+            move = move * torch.clamp(limit / l1.clamp(min=1e-9), max=1.0)
+            centre = centre + move
+            centres.append(centre)
+            moves.append(move)
+        return torch.stack(centres, dim=2), torch.stack(moves, dim=2)
+
+
+def _held_direction(position: torch.Tensor, outcome: torch.Tensor, weight: torch.Tensor, first: int) -> torch.Tensor:
+    """(runs, 3) the unit direction from the bonding point in which the held paths pointed over some layers
+    (position (runs, rows, layers, 2) Å, outcome (runs, rows, layers), from layer `first`): the mean of the
+    directions of their held positions, each path weighed by its evidence weight; only the paths that held
+    over the last of these layers. NaN for a run with no such path."""
+    held = outcome == HELD
+    through = held[:, :, -1:].float() * weight.unsqueeze(-1)  # (runs, rows, 1)
+    z = (torch.arange(position.shape[2], dtype=torch.float32) + first) * lattice.Z_STEP_ANGSTROM
+    point = torch.cat([position, z.view(1, 1, -1, 1).expand(*position.shape[:3], 1)], dim=-1)
+    unit = point / point.norm(dim=-1, keepdim=True)
+    total = (unit * (held.float() * through).unsqueeze(-1)).sum(dim=(1, 2))  # (runs, 3)
+    length = total.norm(dim=1, keepdim=True)
+    return torch.where(length > 0, total / length.clamp(min=1e-12), torch.tensor(float("nan")))
+
+
+def _tube_distance_each(points: torch.Tensor, centre: torch.Tensor, velocity: torch.Tensor) -> torch.Tensor:
+    """Distance (Å) from each row's point (n, rows, 2) to each candidate's axis at that row's layer (n, H, rows):
+    centre and velocity (n, H, rows, 2), as `_tube_distance` measures it."""
+    offset = points.unsqueeze(1) - centre
+    speed = velocity.norm(dim=-1).clamp(min=1e-9)
+    along = (offset * velocity).sum(-1) / speed
+    across2 = (offset * offset).sum(-1) - along * along
+    tilt2 = 1.0 / (1.0 + (speed / lattice.Z_STEP_ANGSTROM) ** 2)
+    return (across2.clamp(min=0) + along * along * tilt2).sqrt()
 
 
 def _systematic(w: torch.Tensor, g: torch.Generator) -> torch.Tensor:

@@ -22,7 +22,8 @@ import torch
 
 from nanofab_cli.agent import lattice
 from nanofab_cli.agent.interface import ArrayFile
-from nanofab_cli.agent.planner_config import EMPTY, HELD, LAYERS, RUPTURED, UNSEEN, PlannerConfig
+from nanofab_cli.agent.planner_config import (EMPTY, HELD, LAYERS, RETIRED, RUPTURED, UNSEEN, PlannerConfig,
+                                              saved_config)
 from nanofab_cli.field_checks import SchemaError, found, is_number, mapping
 
 EVIDENCE = ArrayFile(
@@ -71,17 +72,20 @@ class CorridorPlannerArrays:
         return int(state["episodes"].max()) if state["episodes"].numel() else 0
 
     def check_config(self, config: Any) -> None:
-        """PlannerConfig's fields only, each a number of its type within its range; a missing one takes its default."""
+        """PlannerConfig's fields only, each a number of its type within its range; a missing one takes its default,
+        a retired one (planner_config.RETIRED, saved by an earlier version) is left aside."""
         mapping("", config)
         names = [f.name for f in dataclasses.fields(PlannerConfig)]
         for key, value in config.items():
+            if key in RETIRED:
+                continue
             if key not in names:
                 raise SchemaError(key, f"not a setting of the corridor planner (the settings are {', '.join(names)})")
             whole = key in ("particles", "window")
             if isinstance(value, bool) or not (isinstance(value, int) if whole else is_number(value)):
                 raise SchemaError(key, f"must be {'a whole number' if whole else 'a number'}, found {found(value)}")
         try:
-            PlannerConfig(**config)
+            saved_config(config)
         except (TypeError, ValueError) as exc:
             raise SchemaError("", str(exc)) from None
 

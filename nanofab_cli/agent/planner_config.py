@@ -35,9 +35,10 @@ class PlannerConfig:
     """How much a corridor's lateral speed may change per layer (standard deviation, Å per layer)."""
     heading_noise: float = 0.01
     """How much its heading may change per layer besides its turn rate (standard deviation, radians)."""
-    turn_rate_spread: float = 0.01
+    turn_rate_spread: float = 0.014
     """Its turn rate before any evidence (standard deviation, radians per layer): 1 sigma turns its heading by
-    about 60 degrees between z = 3 and 14 Angstrom."""
+    about 90 degrees between z = 3 and 14 Angstrom, as the population's bent tips turn (up to 120 degrees). Above
+    `radial_from` the same spread is the prior of the candidate directions' turn rates."""
     turn_rate_noise: float = 0.001
     """How much its turn rate may change per layer (standard deviation, radians per layer)."""
     radius: float = 1.0
@@ -56,21 +57,18 @@ class PlannerConfig:
     """The weight of a pretrained memory's evidence, which came from another tip, when it is handed over; it
     fades by `memory` with each episode of the new tip."""
     radial_from: float = 5.0
-    """Above this height (Å) a corridor keeps its direction from the bonding point: its polar and azimuthal
-    angles wander slowly instead of its heading and speed. The molecule is peeled about its anchor, so beyond
-    the bonding region the path leaves it in one direction (paper Fig. 2A); 14 or more: never."""
+    """Above this height (Å) the corridor keeps its direction from the bonding point, and that direction is
+    searched rather than filtered: the molecule is peeled about its anchor, so beyond the bonding region the path
+    leaves it in one direction (paper Fig. 2A), and the upper band lets it through at one opening, which a
+    search finds by trying the most probable directions first. 14 or more: never (the filter all the way up)."""
     direction_spread: float = 0.12
-    """How far a corridor's direction may differ from where its centre pointed at `radial_from` (standard
-    deviation, radians): the spread of the guesses where it crosses the upper band."""
-    polar_rate_spread: float = 0.002
-    """Its polar angle's rate of change above `radial_from` (standard deviation, radians per layer); its
-    azimuth turns at its turn rate (`turn_rate_spread`), as a bent tip's does."""
-    direction_noise: float = 0.003
-    """How much each angle may change per layer besides its rate (standard deviation, radians)."""
-    band_radius: float = 1.2
+    """How far the direction may differ, in polar angle and in azimuth (as arc), from where the held paths of
+    recent episodes pointed between radial_from / 2 and radial_from (standard deviation, radians)."""
+    band_radius: float = 1.5
     """A corridor's radius above `radial_from` (Å). There a rupture means the path missed the narrow band's
-    opening, so it excludes the corridors whose axis passes within this radius of it; a held position says
-    little (the corridor is wide between the bands) and is not weighed in the belief, only trusted in the plan."""
+    opening, so it excludes the directions whose axis passes within this radius of it (about the smallest
+    opening's radius: 1.75 Å for the built-in tip, 1.4 Å for a tip of strength 0.8); a held position says
+    little (the corridor is wide between the bands) and is not weighed in the search, only trusted in the plan."""
     window: int = 10
     """The plan covers positions this many lattice steps from the drawn centre in x and in y."""
     centre_pull: float = 0.05
@@ -93,7 +91,7 @@ class PlannerConfig:
             raise ValueError(f"window must be a whole number from 1 to 100, found {self.window}")
         for name in ("start_speed", "speed_noise", "heading_noise", "turn_rate_spread", "turn_rate_noise", "radius",
                      "radius_spread", "radius_noise", "edge", "centre_pull", "lower_centre_pull", "radial_from",
-                     "direction_spread", "polar_rate_spread", "direction_noise", "band_radius"):
+                     "direction_spread", "band_radius"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and 0 < value < 1e3):
                 raise ValueError(f"{name} must be a positive number below 1000, found {value}")
@@ -106,6 +104,23 @@ class PlannerConfig:
     def radial_layer(self) -> int:
         """The lattice layer of `radial_from`: above it the belief keeps a direction and the plan pulls harder."""
         return round(self.radial_from / Z_STEP_ANGSTROM)
+
+
+ANGLE_STEPS = 7
+"""Candidate directions above radial_from: polar-angle and azimuth offsets of direction_spread / 3, this many
+either way,"""
+RATE_STEPS = 12
+"""and turn rates of turn_rate_spread / 5, this many either way."""
+DIRECTION_CANDIDATES = (2 * ANGLE_STEPS + 1) ** 2 * (2 * RATE_STEPS + 1)
+
+RETIRED = ("polar_rate_spread", "direction_noise")
+"""Settings of the planner before its direction above radial_from was searched instead of filtered (2026-12-22):
+a profile saved with them resumes without them (`saved_config`)."""
+
+
+def saved_config(config: Mapping[str, Any]) -> PlannerConfig:
+    """The settings of a saved memory: its fields by name, without the retired ones."""
+    return PlannerConfig(**{name: value for name, value in config.items() if name not in RETIRED})
 
 
 def config_with(options: Mapping[str, Any] | None) -> PlannerConfig:
@@ -127,7 +142,11 @@ def bytes_per_run(variant: str, max_episodes: int, options: Mapping[str, Any] | 
     layers = LAYERS + 1
     evidence = max_episodes * layers * (2 * 2 + 1) + max_episodes * 8
     filtering = layers * config.particles * (3 * 4 + 8) + 4 * config.particles * max_episodes * 4
-    direction = 3 * config.particles * 4  # above radial_from: each particle's polar angle, azimuth and polar rate
+    # Above radial_from: each candidate direction's centre and move at every layer up there, and its distances to
+    # a chunk of 16 evidence rows (agent/corridor_planner.py, _DirectionGrid and _SEARCH_ROWS).
+    candidates = DIRECTION_CANDIDATES
+    upper = max(LAYERS - config.radial_layer, 0)
+    direction = candidates * (upper * 2 * 2 * 4 + 16 * (2 * 2 * 4 + 3 * 4) + 3 * 4) if upper else 0
     size = 2 * config.window + 1
     planning = layers * size * size * (4 * 6 + 8 * 2) + 5 * size * size * 8 * 4
     return evidence + filtering + direction + planning

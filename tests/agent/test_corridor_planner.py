@@ -149,40 +149,68 @@ def _direction(centre, layer):
 
 
 def test_above_the_bonding_region_a_drawn_corridor_keeps_its_direction_from_the_bonding_point():
-    calm = {"turn_rate_spread": 1e-6, "turn_rate_noise": 1e-6, "polar_rate_spread": 1e-6, "direction_noise": 1e-6,
-            "direction_spread": 1e-6}
+    calm = {"turn_rate_spread": 1e-6, "turn_rate_noise": 1e-6, "direction_spread": 1e-6}
     radial = small(runs=1, **calm)
     by_heading = small(runs=1, radial_from=20.0, **calm)  # never: heading and speed wander all the way up
     for agent in (radial, by_heading):
         _with_path(agent, _radial_path(50), held_to=50)
         agent.train()
-    start = _direction(radial.corridor[0], 51)
+    # Once it has left the drawn centre at radial_from for the direction the held path pointed (47°, -135°), it
+    # keeps that direction.
     for layer in (80, 110, LAYERS):
         polar, azimuth = _direction(radial.corridor[0], layer)
-        assert abs(polar - start[0]) < 0.02 and abs(azimuth - start[1]) < 0.02
+        assert abs(polar - math.radians(47.0)) < 0.03 and abs(azimuth - math.radians(-135.0)) < 0.03
     # The heading-and-speed corridor's lateral speed wanders, so its polar angle does not stay put.
     polar_changes = [abs(_direction(by_heading.corridor[0], layer)[0] - _direction(by_heading.corridor[0], 51)[0])
                      for layer in (80, 110, LAYERS)]
     assert max(polar_changes) > 0.02
 
 
-def test_above_the_bonding_region_a_rupture_turns_the_draws_away_and_a_held_position_does_not_pin_them():
+def _probe(agent, layer):
+    """Another episode along the drawn corridor that ruptured at `layer`; its lateral position (Å) there."""
+    path = torch.round(agent.corridor[0, :, :2] / 0.3).to(torch.int16)
+    path[0] = 0
+    trail = torch.zeros(1, 1, LAYERS + 1, 2, dtype=torch.int16)
+    trail[0, 0, : layer + 1] = path[: layer + 1]
+    outcome = torch.zeros(1, 1, LAYERS + 1, dtype=torch.int8)
+    outcome[0, 0, 1:layer] = HELD
+    outcome[0, 0, layer] = RUPTURED
+    agent.trail = torch.cat([agent.trail, trail], dim=1)
+    agent.outcome = torch.cat([agent.outcome, outcome], dim=1)
+    agent.recorded = torch.cat([agent.recorded, agent.episodes.view(1, 1)], dim=1)
+    agent.episodes += 1
+    agent.train()
+    return path[layer].float() * 0.3
+
+
+def test_above_the_bonding_region_the_first_choice_goes_on_the_way_the_held_paths_pointed():
+    for azimuth in (-135.0, 20.0, 100.0):
+        agent = small(runs=1, seed=2, particles=256)
+        path = _radial_path(LAYERS, azimuth=math.radians(azimuth))
+        _with_path(agent, path, held_to=50)
+        agent.train()
+        for layer in (120, LAYERS):
+            assert float((agent.corridor[0, layer, :2] - path[layer].float() * 0.3).norm()) < 0.5
+
+
+def test_above_the_bonding_region_each_rupture_moves_the_choice_to_a_direction_not_yet_tried():
+    agent = small(runs=1, seed=1)
+    _with_path(agent, _radial_path(LAYERS), held_to=50)
+    agent.train()
+    probes = [_probe(agent, 120) for _ in range(8)]
+    for i, later in enumerate(probes):
+        for earlier in probes[:i]:
+            # Each new choice passes the layer of the ruptures away from every earlier one (the directions within
+            # band_radius of a rupture are excluded), so no direction is tried twice.
+            assert float((later - earlier).norm()) > 1.0
+    # And nearest the held direction first: the probes' distance from it grows, the first within a lattice step.
+    straight = _radial_path(LAYERS)[120].float() * 0.3
+    distance = [float((p - straight).norm()) for p in probes]
+    assert distance[0] < 0.45 and max(distance[:2]) < min(distance[4:])
+
+
+def test_above_the_bonding_region_a_held_position_does_not_move_the_choice():
     path = _radial_path(LAYERS)
-    rupture = torch.tensor([float(path[120, 0]) * 0.3, float(path[120, 1]) * 0.3])
-
-    def near_rupture(ruptured_at):
-        agent = small(runs=1, particles=256)
-        _with_path(agent, path, held_to=119, ruptured_at=ruptured_at)
-        near = 0
-        for seed in range(24):
-            agent.reseed(seed)
-            agent.train()
-            near += float((agent.corridor[0, 120, :2] - rupture).norm()) < PlannerConfig().band_radius
-        return near
-
-    assert near_rupture(ruptured_at=120) <= near_rupture(ruptured_at=None) / 3
-
-    # Held positions above radial_from (5 Å, layer 50) do not move the belief: the same draws with or without them.
     drawn = []
     for held_to in (60, 119):
         agent = small(runs=1, seed=4)
@@ -194,6 +222,17 @@ def test_above_the_bonding_region_a_rupture_turns_the_draws_away_and_a_held_posi
     _with_path(below, path, held_to=40)
     below.train()
     assert not torch.equal(below.corridor, drawn[0])  # held positions below it do
+
+
+def test_a_memory_saved_with_the_retired_settings_resumes_without_them():
+    agent = small(runs=1)
+    state = agent.state_dict()
+    state["config"] = {**state["config"], "polar_rate_spread": 0.002, "direction_noise": 0.003}
+    corridor_profile.ARRAYS.check_config(state["config"])
+    resumed = CorridorPlanner.from_state_dict(state)
+    assert resumed.config == agent.config
+    with pytest.raises(SchemaError, match="polar_rate"):
+        corridor_profile.ARRAYS.check_config({**state["config"], "polar_rate": 0.002})
 
 
 def test_it_lifts_on_the_built_in_tip_in_every_one_of_four_runs_within_45_episodes():

@@ -76,7 +76,7 @@ def test_a_tip_saved_before_a_setting_existed_is_told_which_defaults_it_goes_on_
     again = nanofab("lift", "--tip", "O", "--profiles", str(tmp_path), "--seed", "2", "--max-episodes", "1")
     assert again.returncode in (0, 1), again.stderr
     assert ("tip O: its corridor-planner agent was saved before these settings existed; it goes on with their "
-            "defaults: band_radius = 1.2") in again.stdout
+            "defaults: band_radius = 1.5") in again.stdout
     # once it has saved an episode its profile records every setting, and the line is not repeated
     third = nanofab("lift", "--tip", "O", "--profiles", str(tmp_path), "--seed", "2", "--max-episodes", "1")
     assert "saved before these settings existed" not in third.stdout
