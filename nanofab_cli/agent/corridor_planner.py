@@ -277,7 +277,7 @@ class CorridorPlanner:
         weight = self.evidence_weight()
         pointed = _held_direction(position[:, :, low + 1: top + 1], self.outcome[:, :, low + 1: top + 1],
                                   weight, low + 1)
-        z = top * lattice.Z_STEP_ANGSTROM
+        z = max(top, 1) * lattice.Z_STEP_ANGSTROM  # at layer 0 (radial_from below 0.05 Å) the direction is up
         fallback = torch.cat([believed, torch.full((self.runs, 1), z)], dim=1)
         pointed = torch.where(torch.isnan(pointed), fallback / fallback.norm(dim=1, keepdim=True), pointed)
         polar = torch.atan2(pointed[:, :2].norm(dim=1), pointed[:, 2])

@@ -224,6 +224,18 @@ def test_above_the_bonding_region_a_held_position_does_not_move_the_choice():
     assert not torch.equal(below.corridor, drawn[0])  # held positions below it do
 
 
+@pytest.mark.parametrize("radial_from", [0.01, 0.1, 13.9])
+def test_a_search_from_any_height_draws_a_corridor_it_can_plan_along(radial_from):
+    agent = small(runs=2, radial_from=radial_from)
+    _with_path(agent, _radial_path(LAYERS), held_to=100, ruptured_at=101)
+    agent.episodes = torch.tensor([1, 1])
+    agent.trail, agent.outcome = agent.trail.expand(2, -1, -1, -1).clone(), agent.outcome.expand(2, -1, -1).clone()
+    agent.recorded = agent.recorded.expand(2, -1).clone()
+    agent.train()
+    assert bool(torch.isfinite(agent.corridor).all())
+    assert agent.act(torch.zeros(2, 3, dtype=torch.long)).shape == (2,)
+
+
 def test_a_memory_saved_with_the_retired_settings_resumes_without_them():
     agent = small(runs=1)
     state = agent.state_dict()
