@@ -47,7 +47,8 @@ import torch
 
 from nanofab_cli.agent import lattice
 from nanofab_cli.agent.planner_config import (ANGLE_STEPS, EMPTY, HELD, INHERITED, LAYERS, RATE_STEPS, RUPTURED,
-                                              VARIANTS, PlannerConfig, config_with, saved_config)
+                                              SEARCH_CHUNK, SEARCH_ROWS, VARIANTS, PlannerConfig, config_with,
+                                              saved_config)
 
 _LATERAL = torch.tensor(lattice.LATERAL_STEP_ANGSTROM)
 _ACTION_LATERAL = lattice.ACTION_STEPS[:, :2]  # (5, 2) lateral lattice step of each action
@@ -183,26 +184,28 @@ class CorridorPlanner:
         sampling); above it the most probable direction not yet excluded (`_search_direction`)."""
         cfg = self.config
         top = min(cfg.radial_layer, LAYERS)
-        drawn, centre, log_weight = self._filter_below(top)
+        position = self.trail.float() * _LATERAL  # (runs, rows, layers, 2) Å
+        weight = self.evidence_weight()  # (runs, rows)
+        drawn, centre, log_weight = self._filter_below(top, position, weight)
         if top < LAYERS:
-            weight = (log_weight - log_weight.max(dim=1, keepdim=True).values).exp()
-            believed = (weight.unsqueeze(-1) * centre).sum(dim=1) / weight.sum(dim=1, keepdim=True)
-            drawn[:, top + 1:, :2] = self._search_direction(drawn[:, top, :2], believed)
+            likelihood = (log_weight - log_weight.max(dim=1, keepdim=True).values).exp()
+            believed = (likelihood.unsqueeze(-1) * centre).sum(dim=1) / likelihood.sum(dim=1, keepdim=True)
+            drawn[:, top + 1:, :2] = self._search_direction(drawn[:, top, :2], believed, position, weight)
             drawn[:, top + 1:, 2] = cfg.band_radius
         self.corridor = drawn
         self._policy = None
 
-    def _filter_below(self, top: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        """Filter the particles up to layer `top` against the evidence and trace one particle's ancestry per run.
+    def _filter_below(self, top: int, position: torch.Tensor,
+                      weight: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Filter the particles up to layer `top` against the evidence (its positions in Å and its rows' weights)
+        and trace one particle's ancestry per run.
 
         Returns the drawn corridor (runs, layers + 1, 3), filled up to `top`, and the particles' centres
         (runs, m, 2) and log weights (runs, m) at `top`."""
         cfg = self.config
         runs, m = self.runs, cfg.particles
         g = self.generator
-        position = self.trail.float() * _LATERAL  # (runs, rows, layers, 2) Å
         outcome = self.outcome
-        weight = self.evidence_weight()  # (runs, rows)
         heading = torch.rand(runs, m, generator=g) * (2 * math.pi)
         turn_rate = cfg.turn_rate_spread * torch.randn(runs, m, generator=g)
         speed = torch.rand(runs, m, generator=g) * cfg.start_speed
@@ -258,7 +261,8 @@ class CorridorPlanner:
             pick = parents[k, rows, pick]
         return drawn, centre, log_weight
 
-    def _search_direction(self, start: torch.Tensor, believed: torch.Tensor) -> torch.Tensor:
+    def _search_direction(self, start: torch.Tensor, believed: torch.Tensor, position: torch.Tensor,
+                          weight: torch.Tensor) -> torch.Tensor:
         """The corridor's centre above radial_from (runs, LAYERS - radial_layer, 2): the most probable of the
         directions from the bonding point that no recent rupture up there has excluded.
 
@@ -273,8 +277,6 @@ class CorridorPlanner:
         rupture moving the choice on to the next, as a search for one hidden opening should."""
         cfg = self.config
         low, top = cfg.radial_layer // 2, cfg.radial_layer
-        position = self.trail.float() * _LATERAL  # (runs, rows, layers, 2)
-        weight = self.evidence_weight()
         pointed = _held_direction(position[:, :, low + 1: top + 1], self.outcome[:, :, low + 1: top + 1],
                                   weight, low + 1)
         z = max(top, 1) * lattice.Z_STEP_ANGSTROM  # at layer 0 (radial_from below 0.05 Å) the direction is up
@@ -288,26 +290,25 @@ class CorridorPlanner:
         ruptured = (self.outcome == RUPTURED) & (layers > top)
         rupture_layer = (ruptured * layers).amax(dim=-1)  # (runs, rows)
         rows = weight.shape[1]
-        chosen = torch.empty(self.runs, dtype=torch.long)
-        for first in range(0, self.runs, _SEARCH_CHUNK):
-            part = slice(first, first + _SEARCH_CHUNK)
+        chosen = torch.empty(self.runs, LAYERS - top, 2)
+        for first in range(0, self.runs, SEARCH_CHUNK):
+            part = slice(first, first + SEARCH_CHUNK)
             centre, velocity = grid.centres(start[part], polar[part], azimuth[part], top)  # (n, H, U, 2)
             score = grid.log_prior.expand(centre.shape[0], -1).clone()
-            for lo in range(0, rows, _SEARCH_ROWS):
-                layer = rupture_layer[part, lo: lo + _SEARCH_ROWS]  # (n, r)
+            for lo in range(0, rows, SEARCH_ROWS):
+                layer = rupture_layer[part, lo: lo + SEARCH_ROWS]  # (n, r)
                 if not bool((layer > 0).any()):
                     continue
                 r = layer.shape[1]
                 index = (layer - top - 1).clamp(min=0).view(-1, 1, r, 1).expand(-1, centre.shape[1], r, 2)
                 c, v = centre.gather(2, index), velocity.gather(2, index)  # (n, H, r, 2)
-                point = position[part, lo: lo + _SEARCH_ROWS].gather(2, layer.view(-1, r, 1, 1).expand(-1, r, 1, 2))
-                margin = (cfg.band_radius - _tube_distance_each(point.squeeze(2), c, v)) / cfg.edge  # (n, H, r)
-                evidence = (weight[part, lo: lo + _SEARCH_ROWS] * (layer > 0)).unsqueeze(1)
+                point = position[part, lo: lo + SEARCH_ROWS].gather(2, layer.view(-1, r, 1, 1).expand(-1, r, 1, 2))
+                margin = (cfg.band_radius - _axis_distance(point.transpose(1, 2) - c, v)) / cfg.edge  # (n, H, r)
+                evidence = (weight[part, lo: lo + SEARCH_ROWS] * (layer > 0)).unsqueeze(1)
                 score = score + (torch.nn.functional.logsigmoid(-margin) * evidence).sum(dim=-1)
-            chosen[part] = score.argmax(dim=1)
-        pick = chosen.unsqueeze(1)
-        centre, _ = grid.centres(start, polar, azimuth, top, pick=pick)
-        return centre[:, 0]
+            best = score.argmax(dim=1)
+            chosen[part] = centre[torch.arange(centre.shape[0]), best]
+        return chosen
 
     def _centre_index(self) -> torch.Tensor:
         """(runs, layers + 1, 2) the drawn centre as the nearest lateral lattice index; the origin at layer 0."""
@@ -421,25 +422,24 @@ class CorridorPlanner:
 def _tube_distance(points: torch.Tensor, centre: torch.Tensor, velocity: torch.Tensor) -> torch.Tensor:
     """Distance (Å) from lateral points (runs, rows, 2) of a layer to each particle's corridor axis there (runs, m, rows).
 
-    The axis passes the centre (runs, m, 2) rising 0.1 Å per layer while it moves by `velocity` (runs, m, 2):
-    an offset along the direction of motion is foreshortened by the axis's tilt, one across it is not.
+    The axis passes the centre (runs, m, 2) rising 0.1 Å per layer while it moves by `velocity` (runs, m, 2).
     """
-    offset = points.unsqueeze(1) - centre.unsqueeze(2)  # (runs, m, rows, 2)
-    speed = velocity.norm(dim=-1, keepdim=True).clamp(min=1e-9)  # (runs, m, 1)
-    along = (offset * (velocity / speed).unsqueeze(2)).sum(-1)  # (runs, m, rows)
+    return _axis_distance(points.unsqueeze(1) - centre.unsqueeze(2), velocity.unsqueeze(2))  # (runs, m, rows)
+
+
+def _axis_distance(offset: torch.Tensor, velocity: torch.Tensor) -> torch.Tensor:
+    """Distance (Å) of lateral offsets (..., 2) from an axis through their origin that rises 0.1 Å per layer while
+    it moves by `velocity` (broadcast to offset's shape): an offset along the direction of motion is foreshortened
+    by the axis's tilt, one across it is not."""
+    speed = velocity.norm(dim=-1, keepdim=True).clamp(min=1e-9)
+    along = (offset * (velocity / speed)).sum(-1)
     across2 = (offset * offset).sum(-1) - along * along
-    tilt2 = 1.0 / (1.0 + (speed / lattice.Z_STEP_ANGSTROM) ** 2)  # cos^2 of the axis's angle from vertical
+    tilt2 = 1.0 / (1.0 + (speed.squeeze(-1) / lattice.Z_STEP_ANGSTROM) ** 2)  # cos^2 of the axis's angle from vertical
     return (across2.clamp(min=0) + along * along * tilt2).sqrt()
 
 
 _STEEPEST_POLAR = 1.45
 """The largest polar angle (radians, about 83 degrees from the vertical) a corridor's direction may take."""
-
-
-_SEARCH_CHUNK = 8
-"""Runs whose candidate directions are traced together (8 MB a run at the default settings)."""
-_SEARCH_ROWS = 16
-"""Evidence rows weighed against the candidates at a time (2.5 MB a run at the default settings)."""
 
 
 class _DirectionGrid:
@@ -459,17 +459,13 @@ class _DirectionGrid:
                      - rate ** 2 / (2 * cfg.turn_rate_spread ** 2)).unsqueeze(0)
         return cls(polar, arc, rate, log_prior)
 
-    def centres(self, start: torch.Tensor, polar: torch.Tensor, azimuth: torch.Tensor, top: int,
-                pick: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+    def centres(self, start: torch.Tensor, polar: torch.Tensor, azimuth: torch.Tensor,
+                top: int) -> tuple[torch.Tensor, torch.Tensor]:
         """Each candidate's centre and its move at every layer above `top` ((n, H, LAYERS - top, 2) each), from
         the centre `start` (n, 2) at `top`, for the held paths' direction (polar, azimuth; (n,) each). Each layer
         it moves towards its direction at that height, at most one lateral lattice step (in x plus y), as a path
-        can; `pick` (n, K): only those candidates."""
-        offset_polar, arc, rate = self.polar, self.arc, self.rate
-        if pick is not None:
-            offset_polar, arc, rate = offset_polar[pick], arc[pick], rate[pick]
-        else:
-            offset_polar, arc, rate = (t.unsqueeze(0) for t in (offset_polar, arc, rate))
+        can."""
+        offset_polar, arc, rate = (t.unsqueeze(0) for t in (self.polar, self.arc, self.rate))
         tilt = (polar.unsqueeze(1) + offset_polar).clamp(0.0, _STEEPEST_POLAR)
         heading = azimuth.unsqueeze(1) + arc / torch.sin(tilt).clamp(min=0.2)
         slope = torch.tan(tilt)
@@ -502,17 +498,6 @@ def _held_direction(position: torch.Tensor, outcome: torch.Tensor, weight: torch
     total = (unit * (held.float() * through).unsqueeze(-1)).sum(dim=(1, 2))  # (runs, 3)
     length = total.norm(dim=1, keepdim=True)
     return torch.where(length > 0, total / length.clamp(min=1e-12), torch.tensor(float("nan")))
-
-
-def _tube_distance_each(points: torch.Tensor, centre: torch.Tensor, velocity: torch.Tensor) -> torch.Tensor:
-    """Distance (Å) from each row's point (n, rows, 2) to each candidate's axis at that row's layer (n, H, rows):
-    centre and velocity (n, H, rows, 2), as `_tube_distance` measures it."""
-    offset = points.unsqueeze(1) - centre
-    speed = velocity.norm(dim=-1).clamp(min=1e-9)
-    along = (offset * velocity).sum(-1) / speed
-    across2 = (offset * offset).sum(-1) - along * along
-    tilt2 = 1.0 / (1.0 + (speed / lattice.Z_STEP_ANGSTROM) ** 2)
-    return (across2.clamp(min=0) + along * along * tilt2).sqrt()
 
 
 def _systematic(w: torch.Tensor, g: torch.Generator) -> torch.Tensor:

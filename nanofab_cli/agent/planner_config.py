@@ -112,6 +112,10 @@ either way,"""
 RATE_STEPS = 12
 """and turn rates of turn_rate_spread / 5, this many either way."""
 DIRECTION_CANDIDATES = (2 * ANGLE_STEPS + 1) ** 2 * (2 * RATE_STEPS + 1)
+SEARCH_CHUNK = 8
+"""Runs whose candidate directions are traced together (8 MB a run at the default settings)."""
+SEARCH_ROWS = 16
+"""Evidence rows weighed against the candidates at a time (2.5 MB a run at the default settings)."""
 
 RETIRED = ("polar_rate_spread", "direction_noise")
 """Settings of the planner before its direction above radial_from was searched instead of filtered (2026-12-22):
@@ -143,10 +147,10 @@ def bytes_per_run(variant: str, max_episodes: int, options: Mapping[str, Any] | 
     evidence = max_episodes * layers * (2 * 2 + 1) + max_episodes * 8
     filtering = layers * config.particles * (3 * 4 + 8) + 4 * config.particles * max_episodes * 4
     # Above radial_from: each candidate direction's centre and move at every layer up there, and its distances to
-    # a chunk of 16 evidence rows (agent/corridor_planner.py, _DirectionGrid and _SEARCH_ROWS).
-    candidates = DIRECTION_CANDIDATES
+    # SEARCH_ROWS evidence rows at a time (agent/corridor_planner.py, _DirectionGrid); counted for every run, though
+    # the search holds SEARCH_CHUNK runs at a time.
     upper = max(LAYERS - config.radial_layer, 0)
-    direction = candidates * (upper * 2 * 2 * 4 + 16 * (2 * 2 * 4 + 3 * 4) + 3 * 4) if upper else 0
+    direction = DIRECTION_CANDIDATES * (upper * 2 * 2 * 4 + SEARCH_ROWS * (2 * 2 * 4 + 3 * 4) + 3 * 4) if upper else 0
     size = 2 * config.window + 1
     planning = layers * size * size * (4 * 6 + 8 * 2) + 5 * size * size * 8 * 4
     return evidence + filtering + direction + planning
