@@ -29,12 +29,16 @@ nothing learned by gradient:
    sampling instead spread the probes over the whole prior and tried the same directions again.
 3. **Plan.** Over the lattice layers, a dynamic programme finds from every position of a window around
    the drawn centre the path to the success height with the best chance that the bond holds all the way
-   (the drawn corridor's chance at each position, overridden where there is evidence: a recent rupture
-   position is avoided, a recent held one trusted). The agent then acts by that plan.
+   (the belief's chance at each position, overridden where there is evidence: a recent rupture position is
+   avoided, a recent held one trusted). Below `radial_from` that chance is the posterior predictive, the mean
+   over `predictive_corridors` corridors drawn from the filter as the one corridor is (`_predictive_hold`), so
+   that where the belief is unsure of the narrow lower band the plan keeps to what was seen to hold; above it,
+   and for the window and the centre pull everywhere, the one drawn corridor's. The agent then acts by that plan.
 
 Batched over runs (one leading run dimension; the direction search takes them 8 at a time to bound its
 memory), no I/O; its state is the evidence,
-the drawn corridor, the episode counts and its random generator (`corridor_profile.py` writes it).
+the drawn corridor and the predictive ones, the episode counts and its random generator (`corridor_profile.py`
+writes it).
 """
 
 from __future__ import annotations
@@ -46,9 +50,9 @@ from typing import Any, Mapping
 import torch
 
 from nanofab_cli.agent import lattice
-from nanofab_cli.agent.planner_config import (ANGLE_STEPS, EMPTY, HELD, INHERITED, LAYERS, RATE_STEPS, RUPTURED,
-                                              SEARCH_CHUNK, SEARCH_ROWS, VARIANTS, PlannerConfig, config_with,
-                                              saved_config)
+from nanofab_cli.agent.planner_config import (ANGLE_STEPS, EMPTY, HELD, INHERITED, LAYERS, PREDICTIVE_LAYERS,
+                                              RATE_STEPS, RUPTURED, SEARCH_CHUNK, SEARCH_ROWS, VARIANTS, PlannerConfig,
+                                              config_with, saved_config)
 
 _LATERAL = torch.tensor(lattice.LATERAL_STEP_ANGSTROM)
 _ACTION_LATERAL = lattice.ACTION_STEPS[:, :2]  # (5, 2) lateral lattice step of each action
@@ -73,6 +77,10 @@ class CorridorPlanner:
         self.corridor = torch.zeros(runs, LAYERS + 1, 3)
         """The drawn corridor: centre x, y (Å) and radius (Å) at each layer."""
         self.corridor[..., 2] = config.radius
+        self.predictive: torch.Tensor | None = None
+        """(runs, radial_layer + 1, predictive_corridors, 3) the corridors drawn for the plan's posterior predictive
+        below radial_from: centre x, y and radius (Å) at each layer; None: the drawn corridor alone (a memory saved
+        before them, until its next draw)."""
         self._policy: torch.Tensor | None = None
         self._centre: torch.Tensor | None = None
         """(runs, layers + 1, 2) the lateral lattice index of the plan's window centre at each layer (with _policy)."""
@@ -186,22 +194,23 @@ class CorridorPlanner:
         top = min(cfg.radial_layer, LAYERS)
         position = self.trail.float() * _LATERAL  # (runs, rows, layers, 2) Å
         weight = self.evidence_weight()  # (runs, rows)
-        drawn, centre, log_weight = self._filter_below(top, position, weight)
+        drawn, centre, log_weight, predictive = self._filter_below(top, position, weight)
         if top < LAYERS:
             likelihood = (log_weight - log_weight.max(dim=1, keepdim=True).values).exp()
             believed = (likelihood.unsqueeze(-1) * centre).sum(dim=1) / likelihood.sum(dim=1, keepdim=True)
             drawn[:, top + 1:, :2] = self._search_direction(drawn[:, top, :2], believed, position, weight)
             drawn[:, top + 1:, 2] = cfg.band_radius
         self.corridor = drawn
+        self.predictive = predictive
         self._policy = None
 
     def _filter_below(self, top: int, position: torch.Tensor,
-                      weight: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+                      weight: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
         """Filter the particles up to layer `top` against the evidence (its positions in Å and its rows' weights)
-        and trace one particle's ancestry per run.
+        and trace one particle's ancestry per run, and then predictive_corridors more.
 
-        Returns the drawn corridor (runs, layers + 1, 3), filled up to `top`, and the particles' centres
-        (runs, m, 2) and log weights (runs, m) at `top`."""
+        Returns the drawn corridor (runs, layers + 1, 3), filled up to `top`, the particles' centres (runs, m, 2)
+        and log weights (runs, m) at `top`, and the predictive corridors (runs, top + 1, predictive_corridors, 3)."""
         cfg = self.config
         runs, m = self.runs, cfg.particles
         g = self.generator
@@ -259,7 +268,15 @@ class CorridorPlanner:
         for k in range(top, -1, -1):
             drawn[:, k] = states[k, rows, pick]
             pick = parents[k, rows, pick]
-        return drawn, centre, log_weight
+        # The posterior predictive's corridors: more particles by their final weights, each traced the same way.
+        count = cfg.predictive_corridors
+        predictive = torch.empty(runs, top + 1, count, 3)
+        if count:
+            index = torch.multinomial(log_weight.exp(), count, replacement=True, generator=g)  # (runs, count)
+            for k in range(top, -1, -1):
+                predictive[:, k] = states[k].gather(1, index.unsqueeze(-1).expand(-1, -1, 3))
+                index = parents[k].gather(1, index)
+        return drawn, centre, log_weight, predictive
 
     def _search_direction(self, start: torch.Tensor, believed: torch.Tensor, position: torch.Tensor,
                           weight: torch.Tensor) -> torch.Tensor:
@@ -350,7 +367,8 @@ class CorridorPlanner:
         return policy
 
     def _log_hold(self, cells: torch.Tensor) -> torch.Tensor:
-        """log P(the bond holds) at lattice cells (runs, L+1, size, size, 2): the drawn corridor's, then the evidence's."""
+        """log P(the bond holds) at lattice cells (runs, L+1, size, size, 2): the belief's (below radial_from the
+        predictive corridors' mean, above it the drawn corridor's), then the evidence's."""
         cfg = self.config
         centre, radius = self.corridor[..., :2], self.corridor[..., 2]
         velocity = torch.cat([centre[:, 1:2] - centre[:, 0:1], centre[:, 1:] - centre[:, :-1]], dim=1)
@@ -359,6 +377,10 @@ class CorridorPlanner:
         d = _tube_distance(points, centre.reshape(runs * layers, 1, 2),
                            velocity.reshape(runs * layers, 1, 2)).reshape(runs, layers, size, size)
         p = cfg.model_trust * torch.sigmoid((radius[:, :, None, None] - d) / cfg.edge)
+        if self.predictive is not None and self.predictive.shape[2] > 0:
+            lower = self.predictive.shape[1]
+            p = p.clone()
+            p[:, :lower] = cfg.model_trust * _predictive_hold(cells[:, :lower], self.predictive, cfg.edge)
         # Evidence at each cell: the heaviest recent held and rupture weights recorded there.
         weight = self.evidence_weight()  # (runs, rows)
         held_w, rupture_w = _evidence_on_cells(self.trail, self.outcome, weight, cells)
@@ -376,6 +398,7 @@ class CorridorPlanner:
         self.trail, self.outcome, self.recorded = self.trail[rows], self.outcome[rows], self.recorded[rows]
         self._current = self._current[rows]
         self.corridor = self.corridor[rows]
+        self.predictive = None if self.predictive is None else self.predictive[rows]
         self._policy = None if self._policy is None else self._policy[rows]
         self._centre = None if self._policy is None else self._centre[rows]
 
@@ -396,6 +419,7 @@ class CorridorPlanner:
             "outcome": self.outcome.clone(),
             "recorded": self.recorded.clone(),
             "corridor": self.corridor.clone(),
+            **({} if self.predictive is None else {"predictive": self.predictive.clone()}),
             "generator": self.generator.get_state(),
         }
 
@@ -413,10 +437,29 @@ class CorridorPlanner:
         self.outcome = state["outcome"].clone()
         self.recorded = state["recorded"].clone()
         self.corridor = state["corridor"].clone()
+        self.predictive = state["predictive"].clone() if state.get("predictive") is not None else None
         self.generator.set_state(state["generator"])
         self._current = torch.full((self.episodes.shape[0],), -1, dtype=torch.long)
         self._policy = None
         self._centre = None
+
+
+def _predictive_hold(cells: torch.Tensor, predictive: torch.Tensor, edge: float) -> torch.Tensor:
+    """P(the bond holds) at lattice cells (runs, layers, size, size, 2) by the mean over the predictive corridors
+    (runs, layers, n, 3), each through the soft edge: (runs, layers, size, size). One run and PREDICTIVE_LAYERS
+    layers at a time, to bound the memory of the distances."""
+    runs, layers, size = cells.shape[0], cells.shape[1], cells.shape[2]
+    centre, radius = predictive[..., :2], predictive[..., 2]
+    step = centre[:, 1:] - centre[:, :-1]
+    velocity = torch.cat([step[:, :1], step], dim=1) if layers > 1 else torch.zeros_like(centre)
+    points = (cells.float() * _LATERAL).reshape(runs, layers, size * size, 1, 2)
+    hold = torch.empty(runs, layers, size * size)
+    for run in range(runs):
+        for lo in range(0, layers, PREDICTIVE_LAYERS):
+            part = slice(lo, lo + PREDICTIVE_LAYERS)
+            d = _axis_distance(points[run, part] - centre[run, part, None], velocity[run, part, None])
+            hold[run, part] = torch.sigmoid((radius[run, part, None] - d) / edge).mean(dim=-1)
+    return hold.view(runs, layers, size, size)
 
 
 def _tube_distance(points: torch.Tensor, centre: torch.Tensor, velocity: torch.Tensor) -> torch.Tensor:

@@ -5,7 +5,9 @@ free) the lateral lattice position at each z layer and whether the bond held the
 (-1) or the episode never got there (0), and the episode it was (-1: inherited from another tip, -2: a
 row left empty); for a person reading the profile, this tip's rupture positions in Å as well.
 belief.pt holds the episode counts, the corridor last drawn from the belief (centre x, y and radius
-at each layer, Å) and the random generator's state.
+at each layer, Å), the corridors drawn with it for the plan's posterior predictive below radial_from
+(the same, per corridor; a profile saved before them lacks them, and its plan uses the drawn corridor
+alone until the next draw) and the random generator's state.
 
 The store has checked every array's name, dtype and shape against a fresh agent's (profile_schema.check_arrays);
 what is left here is what only this agent knows. No I/O.
@@ -31,7 +33,7 @@ EVIDENCE = ArrayFile(
     free_axes={"trail": 1, "outcome": 1, "recorded": 1},  # the number of evidence rows
     for_people=("rupture_positions_angstrom",),
 )
-BELIEF = ArrayFile("belief.pt")
+BELIEF = ArrayFile("belief.pt", optional=("predictive",))
 
 
 def rupture_positions(evidence: dict[str, np.ndarray]) -> np.ndarray:
@@ -54,7 +56,8 @@ class CorridorPlannerArrays:
         evidence = {name: state[name].numpy() for name in ("trail", "outcome", "recorded")}
         return {
             EVIDENCE.name: {**evidence, "rupture_positions_angstrom": rupture_positions(evidence)},
-            BELIEF.name: {name: state[name].clone() for name in ("episodes", "corridor", "generator")},
+            BELIEF.name: {name: state[name].clone() for name in ("episodes", "corridor", "predictive", "generator")
+                          if name in state},
         }
 
     def state(self, arrays: dict[str, dict[str, Any]], config: dict[str, Any]) -> dict[str, Any]:
@@ -62,7 +65,8 @@ class CorridorPlannerArrays:
         return {
             "config": dict(config),
             **{name: torch.from_numpy(np.array(evidence[name])) for name in ("trail", "outcome", "recorded")},
-            **{name: belief[name].clone() for name in ("episodes", "corridor", "generator")},
+            **{name: belief[name].clone() for name in ("episodes", "corridor", "predictive", "generator")
+               if name in belief},
         }
 
     def config(self, state: dict[str, Any]) -> dict[str, Any]:
@@ -81,7 +85,7 @@ class CorridorPlannerArrays:
                 continue
             if key not in names:
                 raise SchemaError(key, f"not a setting of the corridor planner (the settings are {', '.join(names)})")
-            whole = key in ("particles", "window")
+            whole = key in ("particles", "window", "predictive_corridors")
             if isinstance(value, bool) or not (isinstance(value, int) if whole else is_number(value)):
                 raise SchemaError(key, f"must be {'a whole number' if whole else 'a number'}, found {found(value)}")
         try:
@@ -119,8 +123,9 @@ def _check_evidence(evidence: dict[str, np.ndarray]) -> None:
 def _check_belief(belief: dict[str, torch.Tensor]) -> None:
     if bool((belief["episodes"] < 0).any()):
         raise SchemaError("episodes", "must not be negative")
-    if bool((belief["corridor"][..., 2] <= 0).any()):
-        raise SchemaError("corridor", "holds a radius that is not positive")
+    for name in ("corridor", "predictive"):
+        if name in belief and bool((belief[name][..., 2] <= 0).any()):
+            raise SchemaError(name, "holds a radius that is not positive")
     try:
         torch.Generator().set_state(belief["generator"])
     except (RuntimeError, ValueError) as exc:

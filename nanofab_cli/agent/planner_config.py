@@ -69,6 +69,12 @@ class PlannerConfig:
     opening, so it excludes the directions whose axis passes within this radius of it (about the smallest
     opening's radius: 1.75 Å for the built-in tip, 1.4 Å for a tip of strength 0.8); a held position says
     little (the corridor is wide between the bands) and is not weighed in the search, only trusted in the plan."""
+    predictive_corridors: int = 64
+    """Below `radial_from` the plan weighs each position by the chance that the bond holds there averaged over this
+    many corridors drawn from the belief (its posterior predictive, `_predictive_hold`), not by the one drawn
+    corridor's: where the belief is unsure of the narrow lower band the plan keeps to what was seen to hold. The
+    plan's window and its centre pull still follow the one drawn corridor, so the draw still explores (Thompson
+    sampling). 0: the one drawn corridor alone, as before 2026-12-22's seventh session."""
     window: int = 10
     """The plan covers positions this many lattice steps from the drawn centre in x and in y."""
     centre_pull: float = 0.05
@@ -87,6 +93,9 @@ class PlannerConfig:
     def __post_init__(self) -> None:
         if not isinstance(self.particles, int) or not 2 <= self.particles <= 100_000:
             raise ValueError(f"particles must be a whole number from 2 to 100000, found {self.particles}")
+        if (not isinstance(self.predictive_corridors, int) or isinstance(self.predictive_corridors, bool)
+                or not 0 <= self.predictive_corridors <= 4096):
+            raise ValueError(f"predictive_corridors must be a whole number from 0 to 4096, found {self.predictive_corridors}")
         if not isinstance(self.window, int) or not 1 <= self.window <= 100:
             raise ValueError(f"window must be a whole number from 1 to 100, found {self.window}")
         for name in ("start_speed", "speed_noise", "heading_noise", "turn_rate_spread", "turn_rate_noise", "radius",
@@ -116,6 +125,9 @@ SEARCH_CHUNK = 8
 """Runs whose candidate directions are traced together (8 MB a run at the default settings)."""
 SEARCH_ROWS = 16
 """Evidence rows weighed against the candidates at a time (2.5 MB a run at the default settings)."""
+PREDICTIVE_LAYERS = 16
+"""Layers of one run whose positions are weighed against the predictive corridors at a time (`_predictive_hold`;
+about 11 MB at the default settings)."""
 
 RETIRED = ("polar_rate_spread", "direction_noise")
 """Settings of the planner before its direction above radial_from was searched instead of filtered (2026-12-22):
@@ -153,4 +165,9 @@ def bytes_per_run(variant: str, max_episodes: int, options: Mapping[str, Any] | 
     direction = DIRECTION_CANDIDATES * (upper * 2 * 2 * 4 + SEARCH_ROWS * (2 * 2 * 4 + 3 * 4) + 3 * 4) if upper else 0
     size = 2 * config.window + 1
     planning = layers * size * size * (4 * 6 + 8 * 2) + 5 * size * size * 8 * 4
-    return evidence + filtering + direction + planning
+    # Below radial_from: the predictive corridors kept between draws, and the distances of PREDICTIVE_LAYERS layers
+    # of the window to each (about six tensors of them at once); counted for every run, though one run is weighed at
+    # a time.
+    lower = min(config.radial_layer, LAYERS) + 1
+    predictive = config.predictive_corridors * (lower * 3 * 4 + PREDICTIVE_LAYERS * size * size * 4 * 6)
+    return evidence + filtering + direction + planning + predictive

@@ -76,6 +76,7 @@ def test_the_plan_avoids_where_the_bond_just_broke_and_keeps_to_where_it_held():
     # A corridor drawn straight up with a wide radius: the plan climbs the held column, which it trusts more.
     agent.corridor = torch.zeros(1, LAYERS + 1, 3)
     agent.corridor[..., 2] = 3.0
+    agent.predictive = None  # the plan on this corridor alone
     agent._policy = None
     assert [int(agent.act(torch.tensor([[0, 0, k]]))[0]) for k in range(0, 19)] == [0] * 19
 
@@ -87,6 +88,7 @@ def test_below_radial_from_the_plan_keeps_to_the_held_path_rather_than_the_drawn
         agent.corridor = torch.zeros(1, LAYERS + 1, 3)
         agent.corridor[..., 0] = 0.6  # the drawn centre two lattice steps beside the held column
         agent.corridor[..., 2] = 1.0
+        agent.predictive = None  # the plan on this corridor alone
         agent._policy = None
         return [int(agent.act(torch.tensor([[0, 0, k]]))[0]) for k in range(0, 40)] == [0] * 40
 
@@ -98,6 +100,7 @@ def test_a_position_off_the_plans_window_is_led_back_towards_the_drawn_centre():
     agent = small(runs=1, window=2)
     agent.corridor = torch.zeros(1, LAYERS + 1, 3)
     agent.corridor[..., 2] = 1.0
+    agent.predictive = None  # the plan on this corridor alone
     agent._policy = None
     actions = agent.act(torch.tensor([[10, 0, 30]])), agent.act(torch.tensor([[0, -10, 30]]))
     assert [int(a[0]) for a in actions] == [2, 3]  # up-x, up+y
@@ -305,3 +308,86 @@ def test_a_profile_shows_a_reader_this_tips_ruptures_in_angstrom_not_another_tip
 def test_its_memory_estimate_grows_with_the_episodes_and_the_particles():
     assert planner_config.bytes_per_run("plan", 150) > planner_config.bytes_per_run("plan", 10)
     assert planner_config.bytes_per_run("plan", 10, {"particles": 2000}) > planner_config.bytes_per_run("plan", 10)
+
+
+def _centre_cells(agent):
+    """The drawn centre's own lattice cell at every layer, as _log_hold takes cells (runs, layers, 1, 1, 2)."""
+    return agent._centre_index()[:, :, None, None, :]
+
+
+def test_below_radial_from_the_plan_weighs_each_position_by_the_mean_of_the_predictive_corridors():
+    agent = small(runs=1)
+    cfg = agent.config
+    top = cfg.radial_layer
+    agent.corridor = torch.zeros(1, LAYERS + 1, 3)
+    agent.corridor[..., 2] = 1.0
+    # Two predictive corridors straight up with radius 1 Å: one on the drawn centre, one 2 Å beside it.
+    predictive = torch.zeros(1, top + 1, 2, 3)
+    predictive[..., 2] = 1.0
+    predictive[:, :, 1, 0] = 2.0
+    agent.predictive = predictive
+    hold = agent._log_hold(_centre_cells(agent)).exp()[0, :, 0, 0]
+    inside = cfg.model_trust * torch.sigmoid(torch.tensor(1.0 / cfg.edge))
+    outside = cfg.model_trust * torch.sigmoid(torch.tensor(-1.0 / cfg.edge))
+    assert float(hold[10]) == pytest.approx(float(inside + outside) / 2, rel=1e-5)  # below radial_from: their mean
+    assert float(hold[top + 10]) == pytest.approx(float(inside), rel=1e-5)  # above it: the drawn corridor's
+    agent.predictive = None
+    assert float(agent._log_hold(_centre_cells(agent)).exp()[0, 10, 0, 0]) == pytest.approx(float(inside), rel=1e-5)
+
+
+def _lifted(episodes, **options):
+    agent = small(runs=2, seed=4, **options)
+    environment = LiftingEnvironment(TipBatch.of(SimulatedTip(), 2))
+    for _ in range(episodes):
+        run_episode(environment, agent)
+        agent.end_episode()
+        agent.train()
+    return agent
+
+
+def test_its_predictive_corridors_are_drawn_from_the_belief_and_resume_from_the_profile():
+    agent = _lifted(3)
+    count, top = agent.config.predictive_corridors, agent.config.radial_layer
+    assert agent.predictive.shape == (2, top + 1, count, 3)
+    # They differ from one another where the evidence is thin, and start at the bonding point.
+    assert float(agent.predictive[:, top, :, :2].std(dim=1).max()) > 0.05
+    assert torch.equal(agent.predictive[:, 0, :, :2], torch.zeros(2, count, 2))
+    # Through the profile's arrays and back (as lift resumes after SIGKILL): the same plan.
+    arrays = corridor_profile.ARRAYS
+    files = arrays.arrays(agent.state_dict())
+    assert "predictive" in files[corridor_profile.BELIEF.name]
+    resumed = CorridorPlanner.from_state_dict(arrays.state(files, agent.state_dict()["config"]))
+    assert torch.equal(resumed._plan(), agent._plan())
+    # A profile saved before them plans along the drawn corridor alone until its next draw (a different plan).
+    files[corridor_profile.BELIEF.name].pop("predictive")
+    older = CorridorPlanner.from_state_dict(arrays.state(files, agent.state_dict()["config"]))
+    assert older.predictive is None and not torch.equal(older._plan(), agent._plan())
+    older.train()
+    assert older.predictive.shape == agent.predictive.shape
+    flat = dict(files[corridor_profile.BELIEF.name], predictive=agent.predictive.clone())
+    arrays.check(corridor_profile.BELIEF.name, flat)
+    flat["predictive"][0, 3, 5, 2] = 0.0
+    with pytest.raises(SchemaError, match="predictive"):
+        arrays.check(corridor_profile.BELIEF.name, flat)
+    # A run's own predictive corridors go with it when the batch is cut.
+    part = agent.subset(torch.tensor([1]))
+    assert torch.equal(part.predictive[0], agent.predictive[1])
+
+
+def test_without_predictive_corridors_the_plan_follows_the_drawn_corridor_alone():
+    agent = _lifted(3, predictive_corridors=0)
+    assert agent.predictive.shape[2] == 0
+    plan = agent._plan()
+    agent.predictive = None
+    agent._policy = None
+    assert torch.equal(agent._plan(), plan)
+
+
+def test_the_predictive_corridors_setting_is_checked_and_counted():
+    with pytest.raises(ValueError, match="predictive_corridors must be a whole number from 0 to 4096"):
+        PlannerConfig(predictive_corridors=-1)
+    with pytest.raises(SchemaError, match="predictive_corridors"):
+        corridor_profile.ARRAYS.check_config({"predictive_corridors": 2.5})
+    assert planner_config.bytes_per_run("plan", 10, {"predictive_corridors": 256}) > planner_config.bytes_per_run("plan", 10)
+    assert (planner_config.bytes_per_run("plan", 10, {"predictive_corridors": 0})
+            < planner_config.bytes_per_run("plan", 10))
