@@ -23,9 +23,11 @@ test: $(STAMP)
 bench: $(STAMP)
 	$(BIN)/python bench/simulate_80.py
 
-# The shipped P-agent, profiles/pretrained/, made again (bench/pretrained_regenerates.py checks it is the same).
+# The shipped pretrained agents made again (bench/pretrained_regenerates.py checks they are the same): the paper's
+# P-agent, profiles/pretrained/, and the corridor planner's, profiles/pretrained-corridor-planner/.
 pretrained: $(STAMP)
 	$(BIN)/nanofab simulate --runs 4 --seed 0 --save-agent profiles/pretrained
+	$(BIN)/nanofab simulate --agent plan --runs 4 --seed 0 --save-agent profiles/pretrained-corridor-planner
 
 clean:
 	rm -rf $(VENV)

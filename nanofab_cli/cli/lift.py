@@ -45,7 +45,7 @@ class ScriptOperator:
 @click.command()
 @click.option("--tip", required=True, help="The tip's name; its memory lives in <profiles>/tips/<TIP>/.")
 @click.option("--agent", type=click.Choice(["pretrained", "fresh"]),
-              help="Start the tip from the shipped pretrained agent (P) or from random weights (R). "
+              help="Start the tip from the shipped pretrained agent of its kind (P) or a fresh one (R). "
                    "Without it the tip continues its own memory.")
 @click.option("--replace-memory", is_flag=True, help="Allow --agent to replace an existing memory without asking.")
 @click.option("--agent-kind", type=click.Choice(list(KIND_NAMES)),

@@ -1,6 +1,9 @@
 """lift with the corridor planner: a tip's kind of agent is chosen once, kept, and resumed like the Q-agent's."""
 
 import sys
+from pathlib import Path
+
+import torch
 
 from nanofab_cli.store import TipStore
 from tests.cli.helpers import kill_mid_episode, nanofab, one_error_line
@@ -38,9 +41,24 @@ def test_a_new_tip_gets_the_kind_asked_for_and_keeps_it(tmp_path):
     assert replaced_memory.agent_kind == "q-network" and len(replaced_memory.episodes) >= 5
 
 
-def test_a_pretrained_planner_that_is_not_shipped_is_one_line(tmp_path):
+def test_a_pretrained_planner_starts_from_the_shipped_ones_evidence_as_another_tips(tmp_path):
+    shipped = TipStore(Path(__file__).resolve().parents[2] / "profiles" / "pretrained-corridor-planner",
+                       "pretrained").load()
+    shipped_rows = shipped.agent_state["recorded"].shape[1]
     result = nanofab("lift", "--tip", "P", "--agent", "pretrained", "--agent-kind", "corridor-planner",
-                     "--profiles", str(tmp_path))
+                     "--profiles", str(tmp_path), "--seed", "1", "--max-episodes", "1")
+    assert result.returncode in (0, 1), result.stderr
+    memory = TipStore.for_tip(tmp_path, "P").load()
+    assert memory.agent_kind == "corridor-planner" and memory.origin == "pretrained"
+    recorded = memory.agent_state["recorded"][0]
+    assert shipped_rows > 0 and recorded[:shipped_rows].tolist() == [-1] * shipped_rows  # inherited, every row
+    assert recorded[shipped_rows:].tolist() == [0]  # and this tip's one episode after them
+    assert torch.equal(memory.agent_state["trail"][:, :shipped_rows], shipped.agent_state["trail"])
+
+
+def test_a_pretrained_planner_that_is_not_there_is_one_line(tmp_path):
+    result = nanofab("lift", "--tip", "P", "--agent", "pretrained", "--agent-kind", "corridor-planner",
+                     "--profiles", str(tmp_path), env={"NANOFAB_PRETRAINED": str(tmp_path / "none")})
     one_error_line(result, "no pretrained corridor-planner agent found there")
     assert not (tmp_path / "tips" / "P" / "CURRENT").exists()
 
