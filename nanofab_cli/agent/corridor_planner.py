@@ -371,7 +371,7 @@ class CorridorPlanner:
         predictive corridors' mean, above it the drawn corridor's), then the evidence's."""
         cfg = self.config
         centre, radius = self.corridor[..., :2], self.corridor[..., 2]
-        velocity = torch.cat([centre[:, 1:2] - centre[:, 0:1], centre[:, 1:] - centre[:, :-1]], dim=1)
+        velocity = _layer_moves(centre)
         runs, layers, size = cells.shape[0], cells.shape[1], cells.shape[2]
         points = (cells.float() * _LATERAL).reshape(runs * layers, size * size, 2)
         d = _tube_distance(points, centre.reshape(runs * layers, 1, 2),
@@ -379,7 +379,6 @@ class CorridorPlanner:
         p = cfg.model_trust * torch.sigmoid((radius[:, :, None, None] - d) / cfg.edge)
         if self.predictive is not None and self.predictive.shape[2] > 0:
             lower = self.predictive.shape[1]
-            p = p.clone()
             p[:, :lower] = cfg.model_trust * _predictive_hold(cells[:, :lower], self.predictive, cfg.edge)
         # Evidence at each cell: the heaviest recent held and rupture weights recorded there.
         weight = self.evidence_weight()  # (runs, rows)
@@ -450,8 +449,7 @@ def _predictive_hold(cells: torch.Tensor, predictive: torch.Tensor, edge: float)
     layers at a time, to bound the memory of the distances."""
     runs, layers, size = cells.shape[0], cells.shape[1], cells.shape[2]
     centre, radius = predictive[..., :2], predictive[..., 2]
-    step = centre[:, 1:] - centre[:, :-1]
-    velocity = torch.cat([step[:, :1], step], dim=1) if layers > 1 else torch.zeros_like(centre)
+    velocity = _layer_moves(centre)
     points = (cells.float() * _LATERAL).reshape(runs, layers, size * size, 1, 2)
     hold = torch.empty(runs, layers, size * size)
     for run in range(runs):
@@ -460,6 +458,15 @@ def _predictive_hold(cells: torch.Tensor, predictive: torch.Tensor, edge: float)
             d = _axis_distance(points[run, part] - centre[run, part, None], velocity[run, part, None])
             hold[run, part] = torch.sigmoid((radius[run, part, None] - d) / edge).mean(dim=-1)
     return hold.view(runs, layers, size, size)
+
+
+def _layer_moves(centre: torch.Tensor) -> torch.Tensor:
+    """A corridor's lateral move at each layer from its centres (runs, layers, ..., 2): the step to the next layer's
+    centre, at layer 0 the same as at layer 1 (its move out of the bonding point); no move for a single layer."""
+    if centre.shape[1] < 2:
+        return torch.zeros_like(centre)
+    step = centre[:, 1:] - centre[:, :-1]
+    return torch.cat([step[:, :1], step], dim=1)
 
 
 def _tube_distance(points: torch.Tensor, centre: torch.Tensor, velocity: torch.Tensor) -> torch.Tensor:

@@ -34,6 +34,8 @@ EVIDENCE = ArrayFile(
     for_people=("rupture_positions_angstrom",),
 )
 BELIEF = ArrayFile("belief.pt", optional=("predictive",))
+_BELIEF_ARRAYS = ("episodes", "corridor", "predictive", "generator")
+"""The state's entries in belief.pt; `predictive` is missing from a state and a file saved before it."""
 
 
 def rupture_positions(evidence: dict[str, np.ndarray]) -> np.ndarray:
@@ -56,8 +58,7 @@ class CorridorPlannerArrays:
         evidence = {name: state[name].numpy() for name in ("trail", "outcome", "recorded")}
         return {
             EVIDENCE.name: {**evidence, "rupture_positions_angstrom": rupture_positions(evidence)},
-            BELIEF.name: {name: state[name].clone() for name in ("episodes", "corridor", "predictive", "generator")
-                          if name in state},
+            BELIEF.name: {name: state[name].clone() for name in _BELIEF_ARRAYS if name in state},
         }
 
     def state(self, arrays: dict[str, dict[str, Any]], config: dict[str, Any]) -> dict[str, Any]:
@@ -65,8 +66,7 @@ class CorridorPlannerArrays:
         return {
             "config": dict(config),
             **{name: torch.from_numpy(np.array(evidence[name])) for name in ("trail", "outcome", "recorded")},
-            **{name: belief[name].clone() for name in ("episodes", "corridor", "predictive", "generator")
-               if name in belief},
+            **{name: belief[name].clone() for name in _BELIEF_ARRAYS if name in belief},
         }
 
     def config(self, state: dict[str, Any]) -> dict[str, Any]:
