@@ -407,8 +407,15 @@ class CorridorPlanner:
         return agent
 
     def snapshot(self, row: int) -> list[float]:
-        """Run `row`'s drawn corridor, flat: centre x, y and radius (Å) at each layer."""
-        return self.corridor[row].flatten().tolist()
+        """Run `row`'s belief as the plan weighs it, flat (planner_config.SNAPSHOT_CORRIDOR): the drawn corridor's
+        centre x, y and radius (Å) at each layer; then, if it has predictive corridors, their count and layers and
+        their centres and radii at those layers. Rounded to 0.1 mÅ: a record for figures (belief.pt keeps the
+        belief exact), of about 10,000 numbers at the default settings."""
+        values = self.corridor[row].flatten()
+        if self.predictive is not None and self.predictive.shape[2] > 0:
+            layers, count = self.predictive.shape[1], self.predictive.shape[2]
+            values = torch.cat([values, torch.tensor([float(count), float(layers)]), self.predictive[row].flatten()])
+        return [round(v, 4) for v in values.tolist()]
 
     def state_dict(self) -> dict[str, Any]:
         return {

@@ -24,8 +24,8 @@ import torch
 
 from nanofab_cli.agent import lattice
 from nanofab_cli.agent.interface import ArrayFile
-from nanofab_cli.agent.planner_config import (EMPTY, HELD, LAYERS, RETIRED, RUPTURED, UNSEEN, PlannerConfig,
-                                              saved_config)
+from nanofab_cli.agent.planner_config import (EMPTY, HELD, RETIRED, RUPTURED, SNAPSHOT_CORRIDOR, UNSEEN,
+                                              PlannerConfig, predictive_shape, saved_config)
 from nanofab_cli.field_checks import SchemaError, found, is_number, mapping
 
 EVIDENCE = ArrayFile(
@@ -100,10 +100,16 @@ class CorridorPlannerArrays:
             _check_belief(arrays)
 
     def check_snapshot(self, field: str, values: list) -> None:
-        """The drawn corridor: centre x, y and radius at each of the LAYERS + 1 layers, finite, radii positive."""
-        if len(values) != 3 * (LAYERS + 1) or not all(is_number(v) and math.isfinite(v) for v in values):
-            raise SchemaError(field, f"must be the drawn corridor's {3 * (LAYERS + 1)} finite numbers")
-        if min(values[2::3]) <= 0:
+        """The drawn corridor (centre x, y and radius at each of the LAYERS + 1 layers) and, optionally, the
+        predictive corridors after it (planner_config.SNAPSHOT_CORRIDOR): finite numbers, radii positive."""
+        if not all(is_number(v) and math.isfinite(v) for v in values):
+            raise SchemaError(field, "must be finite numbers: the drawn corridor's and its predictive corridors'")
+        try:
+            predictive_shape(values)
+        except ValueError as exc:
+            raise SchemaError(field, str(exc)) from None
+        radii = values[2:SNAPSHOT_CORRIDOR:3] + values[SNAPSHOT_CORRIDOR + 4::3]
+        if min(radii) <= 0:
             raise SchemaError(field, "holds a corridor radius that is not positive")
 
 

@@ -7,12 +7,15 @@ the estimate of a run's memory is here for the same reason.
 from __future__ import annotations
 
 from dataclasses import dataclass, fields, replace
-from typing import Any, Mapping
+from typing import Any, Mapping, Sequence
 
 from drivers.task import SUCCESS_Z_INDEX, Z_STEP_ANGSTROM
 
 LAYERS = SUCCESS_Z_INDEX
 """Lattice z layers from the origin (layer 0) to the success height (layer LAYERS): every action climbs one."""
+
+MAX_PREDICTIVE_CORRIDORS = 4096
+"""The most predictive corridors a plan may weigh (PlannerConfig.predictive_corridors)."""
 
 VARIANTS = ("plan",)
 """`simulate --agent plan`: the corridor planner's one variant."""
@@ -94,7 +97,7 @@ class PlannerConfig:
         if not isinstance(self.particles, int) or not 2 <= self.particles <= 100_000:
             raise ValueError(f"particles must be a whole number from 2 to 100000, found {self.particles}")
         if (not isinstance(self.predictive_corridors, int) or isinstance(self.predictive_corridors, bool)
-                or not 0 <= self.predictive_corridors <= 4096):
+                or not 0 <= self.predictive_corridors <= MAX_PREDICTIVE_CORRIDORS):
             raise ValueError(f"predictive_corridors must be a whole number from 0 to 4096, found {self.predictive_corridors}")
         if not isinstance(self.window, int) or not 1 <= self.window <= 100:
             raise ValueError(f"window must be a whole number from 1 to 100, found {self.window}")
@@ -128,6 +131,34 @@ SEARCH_ROWS = 16
 PREDICTIVE_LAYERS = 16
 """Layers of one run whose positions are weighed against the predictive corridors at a time (`_predictive_hold`;
 about 11 MB at the default settings)."""
+
+SNAPSHOT_CORRIDOR = 3 * (LAYERS + 1)
+"""A snapshot's first values (corridor_planner.snapshot): the drawn corridor's centre x, y and radius (Å) at each
+layer. Then, if the plan had predictive corridors, their count and their layers, and their centre x, y and radius
+at each of those layers (layer by layer, and within a layer corridor by corridor)."""
+
+
+def predictive_shape(values: Sequence[float]) -> tuple[int, int]:
+    """(count, layers) of a snapshot's predictive corridors (SNAPSHOT_CORRIDOR); (0, 0) for the drawn corridor
+    alone (a plan without them, or a snapshot taken before snapshots kept them). A ValueError says how the
+    values (numbers) fail that layout."""
+    n = len(values)
+    if n == SNAPSHOT_CORRIDOR:
+        return 0, 0
+    if n < SNAPSHOT_CORRIDOR + 2:
+        raise ValueError(f"{n} values, expected {SNAPSHOT_CORRIDOR} (the drawn corridor) and optionally its "
+                         f"predictive corridors after them")
+    count, layers = float(values[SNAPSHOT_CORRIDOR]), float(values[SNAPSHOT_CORRIDOR + 1])
+    if not (count.is_integer() and layers.is_integer() and 1 <= count <= MAX_PREDICTIVE_CORRIDORS
+            and 1 <= layers <= LAYERS + 1):
+        raise ValueError(f"its predictive corridors' count {count:g} and layers {layers:g} must be whole numbers "
+                         f"from 1 to {MAX_PREDICTIVE_CORRIDORS} and from 1 to {LAYERS + 1}")
+    expected = SNAPSHOT_CORRIDOR + 2 + 3 * int(count) * int(layers)
+    if n != expected:
+        raise ValueError(f"{n} values, expected {expected} for {int(count)} predictive corridors over "
+                         f"{int(layers)} layers")
+    return int(count), int(layers)
+
 
 RETIRED = ("polar_rate_spread", "direction_noise")
 """Settings of the planner before its direction above radial_from was searched instead of filtered (2026-12-22):

@@ -1,44 +1,72 @@
 """The corridor planner's figure (kind corridor-planner): the chance that the bond holds on the vertical plane
-of a trajectory, in the corridor it drew before the next episode (its snapshots), beside the Q-agent's Fig. 2C.
+of a trajectory, as the planner believed it before the next episode (its snapshots), beside the Q-agent's Fig. 2C.
 
-A snapshot is the drawn corridor: its centre x, y and radius (Å) at each lattice layer
-(agent/corridor_planner.py). Here the chance is the planner's own, with its default settings (the showcase
-keeps no configuration): model_trust times a logistic of how far inside the corridor a position lies, in
-units of the soft edge, the distance measured across the corridor's tilted axis as the planner measures
-it. numpy only.
+A snapshot is the planner's belief as its plan weighs it (agent/corridor_planner.py, `snapshot`; the layout is
+planner_config.SNAPSHOT_CORRIDOR): the drawn corridor, centre x, y and radius (Å) at each lattice layer, and
+the predictive corridors of the layers below radial_from, whose mean the plan takes there. Here the chance is
+the planner's own, with its default settings (the showcase keeps no configuration): model_trust times a
+logistic of how far inside a corridor a position lies, in units of the soft edge, the distance measured across
+the corridor's tilted axis as the planner measures it; in the predictive corridors' layers the mean of that
+over them, above them the drawn corridor's. A snapshot taken before snapshots kept the predictive corridors
+(or of a plan without them) is drawn by its drawn corridor alone. The evidence's overrides of the plan (a
+recent rupture avoided, a recent held position trusted) are not drawn: this is the belief. numpy only.
 """
 
 from __future__ import annotations
 
+from typing import Sequence
+
 import numpy as np
 
-from nanofab_cli.agent.planner_config import LAYERS, PlannerConfig
+from nanofab_cli.agent.planner_config import LAYERS, SNAPSHOT_CORRIDOR, PlannerConfig, predictive_shape
 from nanofab_cli.report.groups import ReportError, ShowcaseSnapshots
 from nanofab_cli.report.value import ValuePlane, snapshot_plane
 
 Z_STEP_ANGSTROM = 0.1
 
 
-def hold_probabilities(snapshots: np.ndarray, positions: np.ndarray) -> np.ndarray:
-    """(snapshots, N): the chance the bond holds at (N, 3) positions (Å) in each drawn corridor (snapshots, 3 (L+1))."""
-    snapshots = np.asarray(snapshots, dtype=float)
-    if snapshots.ndim != 2 or snapshots.shape[1] != 3 * (LAYERS + 1):
-        raise ReportError(f"corridor snapshots of {snapshots.shape[-1]} values, expected {3 * (LAYERS + 1)}")
+def hold_probabilities(snapshots: Sequence[Sequence[float]], positions: np.ndarray) -> np.ndarray:
+    """(snapshots, N): the chance the bond holds at (N, 3) positions (Å) in the belief of each snapshot."""
+    positions = np.asarray(positions, dtype=float).reshape(-1, 3)
+    return np.stack([_hold_probability(np.asarray(values, dtype=float), positions) for values in snapshots])
+
+
+def _hold_probability(values: np.ndarray, positions: np.ndarray) -> np.ndarray:
+    if values.ndim != 1:
+        raise ReportError(f"a corridor snapshot of shape {values.shape}, expected one row of numbers")
+    try:
+        count, lower = predictive_shape(values)
+    except ValueError as exc:
+        raise ReportError(f"corridor snapshot: {exc}") from None
     config = PlannerConfig()
-    corridor = snapshots.reshape(len(snapshots), LAYERS + 1, 3)
-    centre, radius = corridor[..., :2], corridor[..., 2]
-    velocity = np.concatenate([centre[:, 1:2] - centre[:, :1], np.diff(centre, axis=1)], axis=1)
     layer = np.clip(np.rint(positions[:, 2] / Z_STEP_ANGSTROM).astype(int), 0, LAYERS)  # above: the top layer's
-    offset = positions[None, :, :2] - centre[:, layer]  # (snapshots, N, 2)
-    v = velocity[:, layer]
+    drawn = values[:SNAPSHOT_CORRIDOR].reshape(LAYERS + 1, 1, 3)
+    hold = _corridors_hold(drawn, layer, positions, config.edge)[:, 0]
+    if count:
+        predictive = values[SNAPSHOT_CORRIDOR + 2:].reshape(lower, count, 3)
+        below = layer < lower
+        hold[below] = _corridors_hold(predictive, layer[below], positions[below], config.edge).mean(axis=1)
+    return config.model_trust * hold
+
+
+def _corridors_hold(corridors: np.ndarray, layer: np.ndarray, positions: np.ndarray, edge: float) -> np.ndarray:
+    """(N, count): the chance the bond holds at each position in each of `corridors` (layers, count, 3), the
+    position's layer `layer` (N,): a logistic of how far inside the corridor's tilted axis it lies."""
+    centre, radius = corridors[..., :2], corridors[..., 2]
+    if len(centre) > 1:
+        velocity = np.concatenate([centre[1:2] - centre[:1], np.diff(centre, axis=0)], axis=0)
+    else:
+        velocity = np.zeros_like(centre)
+    offset = positions[:, None, :2] - centre[layer]  # (N, count, 2)
+    v = velocity[layer]
     speed = np.maximum(np.linalg.norm(v, axis=-1), 1e-9)
     along = (offset * v).sum(-1) / speed
     across2 = np.maximum((offset * offset).sum(-1) - along ** 2, 0.0)
     tilt2 = 1.0 / (1.0 + (speed / Z_STEP_ANGSTROM) ** 2)
     d = np.sqrt(across2 + along ** 2 * tilt2)
-    return config.model_trust / (1.0 + np.exp(-(radius[:, layer] - d) / config.edge))
+    return 1.0 / (1.0 + np.exp(-(radius[layer] - d) / edge))
 
 
 def hold_plane(showcase: ShowcaseSnapshots) -> ValuePlane:
     return snapshot_plane(showcase, hold_probabilities, quantity="chance the bond holds",
-                          title="Corridor drawn by the corridor planner", reference="cf. the Q-agent's V, Fig. 2C")
+                          title="What the corridor planner believes", reference="cf. the Q-agent's V, Fig. 2C")

@@ -54,7 +54,7 @@ def _extent(projected: list[np.ndarray]) -> tuple[tuple[float, float], tuple[flo
     return (d_low, d_high), (0.0, z_high)
 
 
-def state_values(snapshots: np.ndarray, positions_angstrom: np.ndarray) -> np.ndarray:
+def state_values(snapshots, positions_angstrom: np.ndarray) -> np.ndarray:
     """V(s) = sum_a softmax(Q / T_act) Q at (N, 3) positions for (snapshots, values) Q-agent snapshots (each its
     network's weights and input scale, `learner.snapshot_network`): (snapshots, N)."""
     import torch
@@ -63,11 +63,11 @@ def state_values(snapshots: np.ndarray, positions_angstrom: np.ndarray) -> np.nd
     from nanofab_cli.agent.learner import snapshot_network
     from nanofab_cli.agent.targets import boltzmann
 
-    snapshots = np.asarray(snapshots, dtype=np.float32)
-    if snapshots.ndim != 2:
-        raise ReportError(f"snapshots of shape {snapshots.shape}, expected one row of network weights each")
+    rows = [np.asarray(row, dtype=np.float32) for row in snapshots]
+    if not rows or any(row.ndim != 1 for row in rows):
+        raise ReportError("snapshots expected as one row of network weights each")
     try:
-        parts = [snapshot_network(row) for row in snapshots]
+        parts = [snapshot_network(row) for row in rows]
     except ValueError as exc:
         raise ReportError(str(exc)) from None
     flat = torch.stack([params for params, _ in parts])
@@ -85,8 +85,8 @@ def value_plane(showcase: ShowcaseSnapshots, step: float = GRID_STEP_ANGSTROM) -
 
 
 def snapshot_plane(showcase: ShowcaseSnapshots, evaluate, step: float = GRID_STEP_ANGSTROM, **words: str) -> ValuePlane:
-    """`evaluate(snapshots' params, (N, 3) positions) -> (snapshots, N)` on the showcase's vertical plane; `words`
-    name the quantity (ValuePlane's quantity, title, reference)."""
+    """`evaluate(snapshots' params (a list, one sequence of numbers each), (N, 3) positions) -> (snapshots, N)` on the
+    showcase's vertical plane; `words` name the quantity (ValuePlane's quantity, title, reference)."""
     if not showcase.snapshots:
         raise ReportError(f"{showcase.group}: no snapshots of its agent to draw")
     u = showcase.direction_xy
@@ -97,7 +97,7 @@ def snapshot_plane(showcase: ShowcaseSnapshots, evaluate, step: float = GRID_STE
     z = np.arange(round(z0 / step), round(z1 / step) + 1) * step
     dd, zz = np.meshgrid(d, z)
     positions = np.stack([dd.ravel() * u[0], dd.ravel() * u[1], zz.ravel()], axis=1)
-    values = evaluate(np.array([s.params for s in showcase.snapshots]), positions).reshape(-1, len(z), len(d))
+    values = evaluate([s.params for s in showcase.snapshots], positions).reshape(-1, len(z), len(d))
     ruptures = [None if s.rupture is None else tuple(project(np.array(s.rupture), u)[0]) for s in showcase.snapshots]
     return ValuePlane(showcase.group, showcase.experiment, u, d, z, [s.episode for s in showcase.snapshots],
                       values, projected, ruptures, **words)

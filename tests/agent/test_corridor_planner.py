@@ -296,6 +296,28 @@ def test_the_profile_refuses_evidence_the_agent_could_not_have_recorded():
         arrays.check_snapshot("value_snapshot_params", [math.nan] * (3 * (LAYERS + 1)))
 
 
+def test_a_snapshot_holds_the_drawn_and_the_predictive_corridors_and_the_profile_checks_their_layout():
+    agent = small(runs=2, seed=5, predictive_corridors=8)
+    agent._draw()
+    snapshot = agent.snapshot(1)
+    corridor = 3 * (LAYERS + 1)
+    lower = PlannerConfig().radial_layer + 1
+    assert snapshot[corridor: corridor + 2] == [8.0, float(lower)]
+    assert np.allclose(snapshot[:corridor], agent.corridor[1].flatten().numpy(), atol=1e-4)
+    assert np.allclose(np.reshape(snapshot[corridor + 2:], (lower, 8, 3)), agent.predictive[1].numpy(), atol=1e-4)
+    arrays = corridor_profile.ARRAYS
+    arrays.check_snapshot("value_snapshot_params", snapshot)
+    arrays.check_snapshot("value_snapshot_params", snapshot[:corridor])  # recorded before snapshots kept them
+    no_radius = list(snapshot)
+    no_radius[corridor + 2 + 3 * 8 * 7 + 2] = 0.0  # a predictive corridor's radius at layer 7
+    for damaged, words in ((snapshot[:-3], "expected"), (no_radius, "radius"),
+                           (snapshot[:corridor] + [8.5] + snapshot[corridor + 1:], "whole numbers")):
+        with pytest.raises(SchemaError, match=words):
+            arrays.check_snapshot("value_snapshot_params", damaged)
+    without = small(runs=1, predictive_corridors=0)
+    assert len(without.snapshot(0)) == corridor
+
+
 def test_a_profile_shows_a_reader_this_tips_ruptures_in_angstrom_not_another_tips():
     evidence = {"trail": np.zeros((1, 2, LAYERS + 1, 2), dtype=np.int16),
                 "outcome": np.zeros((1, 2, LAYERS + 1), dtype=np.int8), "recorded": np.array([[-1, 4]])}

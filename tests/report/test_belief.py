@@ -54,3 +54,56 @@ def test_the_report_of_a_planners_simulation_draws_its_corridors_with_their_chan
     assert isinstance(image, AxesImage)
     assert "corridor planner" in fig.get_suptitle()
     assert any(ax.get_ylabel() == "chance the bond holds" for ax in fig.axes)
+
+
+def with_predictive(drawn, corridors):
+    """A snapshot of the drawn corridor followed by predictive corridors (count, layers, 3) as the planner lays them
+    out (layer by layer, corridor by corridor)."""
+    corridors = np.asarray(corridors, dtype=float)
+    count, layers = corridors.shape[:2]
+    return np.concatenate([drawn, [count, layers], corridors.transpose(1, 0, 2).ravel()])
+
+
+def test_below_the_predictive_corridors_top_the_chance_is_their_mean_and_above_it_the_drawn_corridors():
+    drawn = corridor(lambda k: (0.0, 0.0))  # radius 1 on the z axis
+    layers = 51
+    side = [[[x, 0.0, 0.5]] * layers for x in (1.0, -1.0)]  # two narrow corridors beside the axis, to 5 Å
+    snapshot = with_predictive(drawn, side)
+    trust = PlannerConfig().model_trust
+    low = hold_probabilities([snapshot], np.array([[0.0, 0.0, 3.0], [1.0, 0.0, 3.0]]))[0]
+    assert low[0] < 0.02  # 1 Å from both of them (0.5 Å outside), though on the drawn corridor's axis
+    assert low[1] == pytest.approx(trust / 2, abs=1e-2)  # inside one of the two, outside the other
+    high = hold_probabilities([snapshot], np.array([[0.0, 0.0, 8.0], [1.0, 0.0, 8.0]]))[0]
+    assert high[0] == pytest.approx(trust, abs=1e-3) and high[1] == pytest.approx(trust / 2, abs=1e-2)
+    # A snapshot of the drawn corridor alone (before snapshots kept the predictive ones) is drawn by it everywhere.
+    alone = hold_probabilities([drawn], np.array([[0.0, 0.0, 3.0]]))[0]
+    assert alone[0] == pytest.approx(trust, abs=1e-3)
+
+
+def test_snapshots_of_either_layout_are_drawn_together_and_a_damaged_layout_is_refused():
+    drawn = corridor(lambda k: (0.0, 0.0))
+    snapshot = with_predictive(drawn, [[[0.0, 0.0, 1.0]] * 10])
+    assert hold_probabilities([list(drawn), list(snapshot)], np.zeros((2, 3))).shape == (2, 2)
+    for damaged, words in ((snapshot[:-1], "expected"), (np.concatenate([drawn, [2.5, 10.0], snapshot[425:]]), "whole"),
+                           (np.concatenate([drawn, [1.0]]), "expected 423")):
+        with pytest.raises(ReportError, match=words):
+            hold_probabilities([damaged], np.zeros((1, 3)))
+
+
+def test_the_figure_draws_the_plans_own_belief_below_radial_from():
+    """The report's chance is the planner's: below radial_from the mean of its predictive corridors, as it plans."""
+    import torch
+
+    from nanofab_cli.agent.corridor_planner import CorridorPlanner, _predictive_hold
+
+    agent = CorridorPlanner.create("plan", 1, seed=3, options={"particles": 64, "predictive_corridors": 16})
+    lower = agent.predictive.shape[1]
+    span = torch.arange(-4, 5)
+    layer = torch.arange(lower)
+    cells = torch.stack(torch.meshgrid(span, span, indexing="ij"), dim=-1).view(1, 1, 9, 9, 2).expand(1, lower, 9, 9, 2)
+    plan = PlannerConfig().model_trust * _predictive_hold(cells, agent.predictive, PlannerConfig().edge)
+    positions = torch.cat([cells.float() * 0.3, (layer.float() * 0.1).view(1, -1, 1, 1, 1).expand(1, len(layer), 9, 9, 1)],
+                          dim=-1).reshape(-1, 3).numpy()
+    drawn = hold_probabilities([agent.snapshot(0)], positions)[0]
+    assert np.allclose(drawn, plan.reshape(-1).numpy(), atol=2e-3)
+    assert drawn.max() > 0.5 and drawn.min() < 0.5  # the window holds both sides of the belief's edge
