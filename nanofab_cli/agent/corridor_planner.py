@@ -79,8 +79,8 @@ class CorridorPlanner:
         self.corridor[..., 2] = config.radius
         self.predictive: torch.Tensor | None = None
         """(runs, radial_layer + 1, predictive_corridors, 3) the corridors drawn for the plan's posterior predictive
-        below radial_from: centre x, y and radius (Å) at each layer; None: the drawn corridor alone (a memory saved
-        before them, until its next draw)."""
+        below radial_from: centre x, y and radius (Å) at each layer; None: the drawn corridor alone (with
+        predictive_corridors 0, or a memory saved before them, until its next draw)."""
         self._policy: torch.Tensor | None = None
         self._centre: torch.Tensor | None = None
         """(runs, layers + 1, 2) the lateral lattice index of the plan's window centre at each layer (with _policy)."""
@@ -201,7 +201,7 @@ class CorridorPlanner:
             drawn[:, top + 1:, :2] = self._search_direction(drawn[:, top, :2], believed, position, weight)
             drawn[:, top + 1:, 2] = cfg.band_radius
         self.corridor = drawn
-        self.predictive = predictive
+        self.predictive = predictive if predictive.shape[2] > 0 else None
         self._policy = None
 
     def _filter_below(self, top: int, position: torch.Tensor,
@@ -377,7 +377,7 @@ class CorridorPlanner:
         d = _tube_distance(points, centre.reshape(runs * layers, 1, 2),
                            velocity.reshape(runs * layers, 1, 2)).reshape(runs, layers, size, size)
         p = cfg.model_trust * torch.sigmoid((radius[:, :, None, None] - d) / cfg.edge)
-        if self.predictive is not None and self.predictive.shape[2] > 0:
+        if self.predictive is not None:
             lower = self.predictive.shape[1]
             p[:, :lower] = cfg.model_trust * _predictive_hold(cells[:, :lower], self.predictive, cfg.edge)
         # Evidence at each cell: the heaviest recent held and rupture weights recorded there.
@@ -412,7 +412,7 @@ class CorridorPlanner:
         their centres and radii at those layers. Rounded to 0.1 mÅ: a record for figures (belief.pt keeps the
         belief exact), of about 10,000 numbers at the default settings."""
         values = self.corridor[row].flatten()
-        if self.predictive is not None and self.predictive.shape[2] > 0:
+        if self.predictive is not None:
             layers, count = self.predictive.shape[1], self.predictive.shape[2]
             values = torch.cat([values, torch.tensor([float(count), float(layers)]), self.predictive[row].flatten()])
         return [round(v, 4) for v in values.tolist()]
@@ -443,7 +443,8 @@ class CorridorPlanner:
         self.outcome = state["outcome"].clone()
         self.recorded = state["recorded"].clone()
         self.corridor = state["corridor"].clone()
-        self.predictive = state["predictive"].clone() if state.get("predictive") is not None else None
+        predictive = state.get("predictive")
+        self.predictive = predictive.clone() if predictive is not None and predictive.shape[2] > 0 else None
         self.generator.set_state(state["generator"])
         self._current = torch.full((self.episodes.shape[0],), -1, dtype=torch.long)
         self._policy = None

@@ -35,7 +35,8 @@ EVIDENCE = ArrayFile(
 )
 BELIEF = ArrayFile("belief.pt", optional=("predictive",))
 _BELIEF_ARRAYS = ("episodes", "corridor", "predictive", "generator")
-"""The state's entries in belief.pt; `predictive` is missing from a state and a file saved before it."""
+"""The state's entries in belief.pt; `predictive` is missing from a state and a file saved before it, and from those of a
+planner with predictive_corridors 0."""
 
 
 def rupture_positions(evidence: dict[str, np.ndarray]) -> np.ndarray:

@@ -398,11 +398,18 @@ def test_its_predictive_corridors_are_drawn_from_the_belief_and_resume_from_the_
 
 def test_without_predictive_corridors_the_plan_follows_the_drawn_corridor_alone():
     agent = _lifted(3, predictive_corridors=0)
-    assert agent.predictive.shape[2] == 0
+    assert agent.predictive is None and "predictive" not in agent.state_dict()  # one form of "none"
     plan = agent._plan()
-    agent.predictive = None
-    agent._policy = None
-    assert torch.equal(agent._plan(), plan)
+    # The plan is the drawn corridor's: the same corridor weighed by predictive corridors plans otherwise.
+    other = CorridorPlanner.from_state_dict(agent.state_dict())
+    other.predictive = other.corridor[:, : PlannerConfig().radial_layer + 1, None, :].repeat(1, 1, 4, 1)
+    other.predictive[..., :2] += 0.6
+    assert not torch.equal(other._plan(), plan)
+    # A memory saved with an empty array of them (before 2026-12-22's eighth session) resumes with none.
+    state = agent.state_dict()
+    state["predictive"] = torch.empty(agent.runs, PlannerConfig().radial_layer + 1, 0, 3)
+    resumed = CorridorPlanner.from_state_dict(state)
+    assert resumed.predictive is None and torch.equal(resumed._plan(), plan)
 
 
 def test_the_predictive_corridors_setting_is_checked_and_counted():
