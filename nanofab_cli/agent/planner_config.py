@@ -98,7 +98,8 @@ class PlannerConfig:
             raise ValueError(f"particles must be a whole number from 2 to 100000, found {self.particles}")
         if (not isinstance(self.predictive_corridors, int) or isinstance(self.predictive_corridors, bool)
                 or not 0 <= self.predictive_corridors <= MAX_PREDICTIVE_CORRIDORS):
-            raise ValueError(f"predictive_corridors must be a whole number from 0 to 4096, found {self.predictive_corridors}")
+            raise ValueError(f"predictive_corridors must be a whole number from 0 to {MAX_PREDICTIVE_CORRIDORS}, "
+                             f"found {self.predictive_corridors}")
         if not isinstance(self.window, int) or not 1 <= self.window <= 100:
             raise ValueError(f"window must be a whole number from 1 to 100, found {self.window}")
         for name in ("start_speed", "speed_noise", "heading_noise", "turn_rate_spread", "turn_rate_noise", "radius",

@@ -40,11 +40,12 @@ def _hold_probability(values: np.ndarray, positions: np.ndarray) -> np.ndarray:
         raise ReportError(f"corridor snapshot: {exc}") from None
     config = PlannerConfig()
     layer = np.clip(np.rint(positions[:, 2] / Z_STEP_ANGSTROM).astype(int), 0, LAYERS)  # above: the top layer's
+    below = layer < lower  # the predictive corridors' layers (none without them)
+    hold = np.empty(len(positions))
     drawn = values[:SNAPSHOT_CORRIDOR].reshape(LAYERS + 1, 1, 3)
-    hold = _corridors_hold(drawn, layer, positions, config.edge)[:, 0]
+    hold[~below] = _corridors_hold(drawn, layer[~below], positions[~below], config.edge)[:, 0]
     if count:
         predictive = values[SNAPSHOT_CORRIDOR + 2:].reshape(lower, count, 3)
-        below = layer < lower
         hold[below] = _corridors_hold(predictive, layer[below], positions[below], config.edge).mean(axis=1)
     return config.model_trust * hold
 
