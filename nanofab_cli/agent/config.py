@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
-from typing import Mapping
+import math
+from dataclasses import dataclass, fields, replace
+from typing import Any, Mapping
+
+from nanofab_cli.agent.options import Options
 
 
 @dataclass(frozen=True)
@@ -53,12 +56,24 @@ class AgentConfig:
     successes and a median of 20 [16-23]. False gives the paper's target unchanged."""
 
     def __post_init__(self) -> None:
-        if self.T_act <= 0:
-            raise ValueError("T_act must be positive: the agent acts greedily towards high Q")
+        for f in fields(self):
+            value, kind = getattr(self, f.name), type(f.default)
+            if kind is bool:
+                if not isinstance(value, bool):
+                    raise ValueError(f"{f.name} must be true or false, found {value!r:.40}")
+            elif kind is int and (isinstance(value, bool) or not isinstance(value, int)):
+                raise ValueError(f"{f.name} must be a whole number, found {value!r:.40}")
+            elif kind is float and (isinstance(value, bool) or not isinstance(value, (int, float))
+                                    or not math.isfinite(value)):
+                raise ValueError(f"{f.name} must be a finite number, found {value!r:.40}")
+            problem = range_problem(f.name, value)
+            if problem:
+                raise ValueError(f"{f.name} {problem}, found {value}")
         if self.T_train == 0:
             raise ValueError("T_train must not be 0")
-        if not 0.0 <= self.model_fraction < 1.0:
-            raise ValueError("model_fraction must lie in [0, 1)")
+        if self.replay_per_batch < 1:
+            raise ValueError(f"a batch of {self.batch_size} with model_fraction {self.model_fraction} leaves no sample "
+                             f"of replay: give a larger batch_size or a smaller model_fraction")
 
     @property
     def replay_per_batch(self) -> int:
@@ -71,6 +86,36 @@ class AgentConfig:
     def train_steps_after(self, episodes: int) -> int:
         """Training steps after the k-th episode (k = 1, 2, ...)."""
         return min(self.steps_per_episode * max(episodes, 1), self.max_train_steps)
+
+
+CONFIG_RANGES: dict[str, tuple[float, float, str]] = {
+    "T_act": (0.0, math.inf, "must be positive"),
+    "gamma": (0.0, 1.0, "must lie in [0, 1)"),
+    "learning_rate": (0.0, 1.0, "must lie in (0, 1]"),
+    "batch_size": (1, 10_000, "must lie in [1, 10000]"),
+    "model_fraction": (0.0, 1.0, "must lie in [0, 1)"),
+    "target_update_period": (1, 1_000_000, "must lie in [1, 1000000]"),
+    "steps_per_episode": (0, 100_000, "must lie in [0, 100000]"),
+    "max_train_steps": (0, 100_000, "must lie in [0, 100000] (2000 steps take about 0.3 s)"),
+    "dyna_max_walk": (0, 1_000, "must lie in [0, 1000]"),
+    "priority_exponent": (0.0, 10.0, "must lie in [0, 10]"),
+    "priority_epsilon": (0.0, 1.0, "must lie in (0, 1]"),
+    "input_scale_per_angstrom": (0.0, 1000.0, "must lie in (0, 1000]"),
+}
+"""The bounds of AgentConfig's numbers (low, high, what a value outside is told): checked when a configuration is made,
+from a profile's agent_config (q_profile.py) or from `simulate --agent-option`."""
+_OPEN_LOW = {"T_act", "learning_rate", "priority_epsilon", "input_scale_per_angstrom"}
+_OPEN_HIGH = {"gamma", "model_fraction"}
+
+
+def range_problem(name: str, value: float) -> str | None:
+    """What is wrong with `value` of the setting `name` by CONFIG_RANGES (None: within them, or unbounded)."""
+    if name not in CONFIG_RANGES:
+        return None
+    low, high, problem = CONFIG_RANGES[name]
+    below = value <= low if name in _OPEN_LOW else value < low
+    above = value >= high if name in _OPEN_HIGH else value > high
+    return problem if below or above else None
 
 
 VARIANTS = ("both", "model-based", "rupture-avoidance", "baseline")
@@ -107,3 +152,19 @@ def variant_config(variant: str, base: AgentConfig | None = None,
         model_fraction=base.model_fraction if with_model else 0.0,
         T_train=base.T_train if with_avoidance else base.T_act,
     )
+
+
+def _check_variant_options(variant: str, options: Mapping[str, Any]) -> AgentConfig:
+    """The variant's configuration with `options`; a ValueError for a setting the variant fixes itself."""
+    if variant in ("rupture-avoidance", "baseline") and "model_fraction" in options:
+        raise ValueError(f"model_fraction: the {variant} variant has no environment model (its model_fraction is 0); "
+                         f"give it to both or model-based")
+    if variant in ("model-based", "baseline") and "T_train" in options:
+        raise ValueError(f"T_train: the {variant} variant has no rupture avoidance (it trains at T_act); "
+                         f"give it to both or rupture-avoidance")
+    return variant_config(variant, options=options)
+
+
+OPTIONS = Options(owner="the q-network agents", configuration=AgentConfig, check=_check_variant_options,
+                  elsewhere={"bounded_target": "as --bounded-target or --paper-target"})
+"""The Q-agent's settings that `simulate --agent-option` may give (kinds.AgentKind.options)."""

@@ -53,6 +53,9 @@ class AgentKind:
     settings: tuple[str, ...] = ()
     """The settings of a simulation that are options of this kind (the Q-agent's bounded_target, which
     `simulate --paper-target` turns off); a kind is given only its own."""
+    options: str | None = None
+    """`module:attribute` of its options.Options (torch-free): the settings of its configuration that
+    `simulate --agent-option NAME=VALUE` may give; None: it takes none."""
 
     @property
     def default_variant(self) -> str:
@@ -68,10 +71,24 @@ class AgentKind:
         """A new agent of `runs` runs of `variant` (default: the kind's default), seeded, with the kind's `options`."""
         return self.agent_type().create(variant or self.default_variant, runs, seed=seed, options=options)
 
+    def option_names(self) -> tuple[str, ...]:
+        """The settings `simulate --agent-option` may give it (options.Options.names)."""
+        return () if self.options is None else _resolve(self.options).names()
+
+    def parse_options(self, variant: str, given: Mapping[str, Any]) -> dict[str, Any]:
+        """`given` (name -> text or value) typed and checked against `variant`'s configuration; a ValueError of one
+        line names a setting it does not have, or a value it cannot take (options.Options.parse)."""
+        if self.options is None:
+            if given:
+                raise ValueError(f"agents of kind {self.name} take no agent options")
+            return {}
+        return _resolve(self.options).parse(variant, given)
+
     def options_of(self, settings: Mapping[str, Any]) -> dict[str, Any]:
         """Of a simulation's settings, those that are options of this kind and given (a None is not given:
         each variant then keeps its own default)."""
-        return {name: value for name, value in settings.items() if name in self.settings and value is not None}
+        own = set(self.settings) | set(self.option_names())
+        return {name: value for name, value in settings.items() if name in own and value is not None}
 
     def bytes_per_run(self, variant: str, max_episodes: int, options: Mapping[str, Any] | None = None) -> int:
         """One run's peak memory in a simulation of `max_episodes` episodes (imported now: it may load torch)."""
@@ -108,6 +125,7 @@ Q_NETWORK = AgentKind(
     figure="value_function",
     memory="nanofab_cli.agent.q_memory:estimate",
     settings=("bounded_target",),
+    options="nanofab_cli.agent.config:OPTIONS",
 )
 
 CORRIDOR_PLANNER = AgentKind(
@@ -118,6 +136,7 @@ CORRIDOR_PLANNER = AgentKind(
     profile_arrays="nanofab_cli.agent.corridor_profile:ARRAYS",
     figure="hold_probability",
     memory="nanofab_cli.agent.planner_config:bytes_per_run",
+    options="nanofab_cli.agent.planner_config:OPTIONS",
 )
 
 KINDS: dict[str, AgentKind] = {kind.name: kind for kind in (Q_NETWORK, CORRIDOR_PLANNER)}

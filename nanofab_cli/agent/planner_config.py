@@ -10,6 +10,7 @@ from dataclasses import dataclass, fields, replace
 from typing import Any, Mapping, Sequence
 
 from drivers.task import SUCCESS_Z_INDEX, Z_STEP_ANGSTROM
+from nanofab_cli.agent.options import Options
 
 LAYERS = SUCCESS_Z_INDEX
 """Lattice z layers from the origin (layer 0) to the success height (layer LAYERS): every action climbs one."""
@@ -181,6 +182,11 @@ def config_with(options: Mapping[str, Any] | None) -> PlannerConfig:
         raise ValueError(f"{unknown[0]}: not a setting of the corridor planner (its settings are "
                          f"{', '.join(sorted(names))})")
     return replace(PlannerConfig(), **options)
+
+
+OPTIONS = Options(owner="the corridor planner", configuration=PlannerConfig,
+                  check=lambda variant, options: config_with(options))
+"""The planner's settings that `simulate --agent-option` may give (kinds.AgentKind.options): every one."""
 
 
 def bytes_per_run(variant: str, max_episodes: int, options: Mapping[str, Any] | None = None) -> int:

@@ -21,7 +21,7 @@ import numpy as np
 import torch
 
 from nanofab_cli.agent import lattice, network
-from nanofab_cli.agent.config import AgentConfig
+from nanofab_cli.agent.config import AgentConfig, range_problem
 from nanofab_cli.agent.interface import ArrayFile
 from nanofab_cli.agent.learner import snapshot_network
 from nanofab_cli.agent.replay import COLUMNS
@@ -38,24 +38,6 @@ EXPERIENCE = ArrayFile(
 
 MAX_LATTICE_INDEX = (1 << 15) - 1
 """A lattice index must fit the 16 bits per axis of `lattice.key`."""
-
-# Ranges beyond AgentConfig's own checks: what a training run can do in reasonable time and memory.
-_CONFIG_RANGES: dict[str, tuple[float, float, str]] = {
-    "T_act": (0.0, math.inf, "must be positive"),
-    "gamma": (0.0, 1.0, "must lie in [0, 1)"),
-    "learning_rate": (0.0, 1.0, "must lie in (0, 1]"),
-    "batch_size": (1, 10_000, "must lie in [1, 10000]"),
-    "model_fraction": (0.0, 1.0, "must lie in [0, 1)"),
-    "target_update_period": (1, 1_000_000, "must lie in [1, 1000000]"),
-    "steps_per_episode": (0, 100_000, "must lie in [0, 100000]"),
-    "max_train_steps": (0, 100_000, "must lie in [0, 100000] (2000 steps take about 0.3 s)"),
-    "dyna_max_walk": (0, 1_000, "must lie in [0, 1000]"),
-    "priority_exponent": (0.0, 10.0, "must lie in [0, 10]"),
-    "priority_epsilon": (0.0, 1.0, "must lie in (0, 1]"),
-    "input_scale_per_angstrom": (0.0, 1000.0, "must lie in (0, 1000]"),
-}
-_OPEN_LOW = {"T_act", "learning_rate", "priority_epsilon", "input_scale_per_angstrom"}
-_OPEN_HIGH = {"gamma", "model_fraction"}
 
 
 def weights_tensors(state: dict[str, Any]) -> dict[str, torch.Tensor]:
@@ -146,12 +128,9 @@ class QNetworkArrays:
                 integer(key, value)
             else:
                 number(key, value)
-            if key in _CONFIG_RANGES:
-                low, high, problem = _CONFIG_RANGES[key]
-                below = value <= low if key in _OPEN_LOW else value < low
-                above = value >= high if key in _OPEN_HIGH else value > high
-                if below or above:
-                    raise SchemaError(key, f"{problem}, found {value}")
+            problem = range_problem(key, value)
+            if problem:
+                raise SchemaError(key, f"{problem}, found {value}")
         try:
             AgentConfig(**config)
         except (TypeError, ValueError) as exc:

@@ -26,6 +26,7 @@ from drivers.simulated.nonstationary import Nonstationarity
 from drivers.simulated.population import DrawnTip, TipRanges, draw_tip, load_ranges
 from drivers.simulated.tip import SimulatedTip
 from nanofab_cli.agent import VARIANTS
+from nanofab_cli.agent import kinds
 from nanofab_cli.agent.kinds import Q_NETWORK
 
 from nanofab_cli.files import nearest_existing, write_test_problem
@@ -88,6 +89,9 @@ class SimulateSettings:
     """How fast a run's true tip drifts from the commanded one, Å per step (`nonstationary.Drift`); 0: not at all."""
     pretrain_tips: int | None = None
     """K: ONE agent lifts the population's tips of runs 0..K-1 in turn (`pretrained.pretrain`); runs is then K."""
+    agent_options: tuple[tuple[str, Any], ...] = ()
+    """Settings of the agents' configuration by name (`simulate --agent-option NAME=VALUE`), each given once, as
+    text or as values; kept typed, as the kind of the variants takes them (`AgentKind.parse_options`)."""
 
     def __post_init__(self) -> None:
         if self.runs < 1:
@@ -117,6 +121,23 @@ class SimulateSettings:
             raise ValueError(f"unknown agent {self.agent!r}; choose one of {', '.join(VARIANTS)} or all")
         if self.pretrain_tips is not None:
             self._check_pretraining()
+        if self.agent_options:
+            self._check_agent_options()
+
+    def _check_agent_options(self) -> None:
+        """Each agent option named once and taken by every variant of the campaign (the same kind), typed."""
+        given: dict[str, Any] = {}
+        for pair in self.agent_options:
+            if not (isinstance(pair, tuple) and len(pair) == 2 and isinstance(pair[0], str)):
+                raise ValueError(f"an agent option is a NAME=VALUE pair, found {pair!r:.60}")
+            name, value = pair
+            if name in given:
+                raise ValueError(f"--agent-option {name} is given twice; give each setting once")
+            given[name] = value
+        typed: dict[str, Any] = {}
+        for variant in self.variants:
+            typed = kinds.of_variant(variant).parse_options(variant, given)
+        object.__setattr__(self, "agent_options", tuple(typed.items()))
 
     def _check_pretraining(self) -> None:
         """--pretrain-tips K: one variant's one agent over K tips of a population, which are the tips of runs 0..K-1."""
@@ -149,7 +170,7 @@ class SimulateSettings:
     def agent_settings(self) -> tuple[tuple[str, Any], ...]:
         """The settings that agents may take, as (name, value) pairs, for the shards and the memory plan (data that
         crosses into worker processes); a kind takes its own, a value None is not given (each variant's default)."""
-        return tuple((name, getattr(self, name)) for name in AGENT_SETTINGS)
+        return tuple((name, getattr(self, name)) for name in AGENT_SETTINGS) + self.agent_options
 
     def nonstationarity(self) -> Nonstationarity | None:
         """How the runs' tips change and drift, None if they do not (both 0)."""
@@ -168,6 +189,7 @@ class SimulateSettings:
         d = asdict(self)
         d["trajectory"] = None if self.trajectory is None else str(self.trajectory)
         d["tip_ranges"] = None if self.tip_ranges is None else str(self.tip_ranges)
+        d["agent_options"] = dict(self.agent_options)
         return d
 
 

@@ -17,6 +17,7 @@ import numpy as np
 from drivers.files import read_regular_file, refusal
 from drivers.simulated.population import MAX_ANGLE_DEGREES, MAX_DRAWS, MAX_STEEPNESS, MAX_STRENGTH  # a tip's bounds
 from nanofab_cli.agent import kinds
+from nanofab_cli.agent.options import MAX_OPTIONS
 from nanofab_cli.files import write_atomically
 
 if TYPE_CHECKING:  # the runner imports torch; reading a results file does not need it
@@ -179,7 +180,7 @@ _SETTINGS = {  # field: (check, argument); fields other versions may add are lef
     "shards": ("int", (1, None)), "bounded_target": ("bool?", None),
     "turn_degrees": ("angle", (-MAX_ANGLE_DEGREES, MAX_ANGLE_DEGREES)), "mirror": ("bool", None),
     "bend_degrees": ("angle", (-MAX_ANGLE_DEGREES, MAX_ANGLE_DEGREES)), "steepness": ("number", (0.0, MAX_STEEPNESS)),
-    "tips": ("str", None), "tip_ranges": ("str?", None),
+    "tips": ("str", None), "tip_ranges": ("str?", None), "agent_options": ("options", None),
 }
 
 _TIP_RECORD = {  # field of a run's tip in the population: (check, bounds)
@@ -290,6 +291,23 @@ def _check_fields(fields: dict[str, Any], where: str, checks: dict[str, tuple[st
             raise _Invalid(at, f"must be true or false, found {_found(value)}")
         elif kind in ("str", "str?") and not isinstance(value, str):
             raise _Invalid(at, f"must be text, found {_found(value)}")
+        elif kind == "options":
+            _check_options(value, at)
+
+
+def _check_options(options: Any, where: str) -> None:
+    """The agents' settings by name (`simulate --agent-option`): at most MAX_OPTIONS names, each true, false or a
+    finite number."""
+    _object(options, where, ())
+    if len(options) > MAX_OPTIONS:
+        raise _Invalid(where, f"holds {len(options)} settings, more than {MAX_OPTIONS}")
+    for name, value in options.items():
+        if len(name) > MAX_NAME_CHARS:
+            raise _Invalid(where, f"a setting's name is longer than {MAX_NAME_CHARS} characters")
+        if isinstance(value, bool):
+            continue
+        if not isinstance(value, (int, float)) or not math.isfinite(value):
+            raise _Invalid(f"{where}.{name}", f"must be true, false or a finite number, found {_found(value)}")
 
 
 def _check_population(population: Any, where: str) -> None:

@@ -143,6 +143,21 @@ class Count(click.ParamType):
         return number
 
 
+class NamedSetting(click.ParamType):
+    """NAME=VALUE: a setting by name, the value left as text for whoever knows its type (`--agent-option`)."""
+
+    name = "NAME=VALUE"
+
+    def convert(self, value, param, ctx):
+        if isinstance(value, tuple):
+            return value
+        name, equals, text = str(value).partition("=")
+        name = name.strip()
+        if not equals or not name.isidentifier() or not text.strip():
+            self.fail(f"{str(value)[:60]!r} is not NAME=VALUE (e.g. particles=1024)", param, ctx)
+        return name, text.strip()
+
+
 class FiniteNumber(click.ParamType):
     """A finite number from `minimum` to `maximum` (an angle, say): NaN and infinities are refused, not passed on."""
 

@@ -39,6 +39,9 @@ AGENT_CHOICES = VARIANTS + ("all",)
 @click.option("--bounded-target/--paper-target", "bounded_target", default=None,
               help="Train every Q-agent on the Expected-SARSA target clipped to the returns the task can give, or "
                    "on the paper's target as it is. Default: each variant's own (see the README's agent section).")
+@click.option("--agent-option", "agent_options", type=params.NamedSetting(), multiple=True,
+              help="A setting of the agent's configuration, by its name in the README (repeatable), e.g. "
+                   "particles=1024 for plan or gamma=0.95 for the Q-agents; recorded in the results file.")
 @click.option("--out", type=click.Path(path_type=Path, dir_okay=False), help="Write the results file (JSON) here.")
 @click.option("--save-agent", type=click.Path(path_type=Path, file_okay=False),
               help="Save the first run to succeed as a pretrained agent (profile folder), e.g. profiles/pretrained.")
@@ -47,7 +50,8 @@ AGENT_CHOICES = VARIANTS + ("all",)
                    "it succeeds or reaches --max-episodes, its memory carried from tip to tip; the agent after the "
                    "last tip is saved. Takes the place of --runs and --shards.")
 def simulate(runs, agent, trajectory, tip_strength, turn_degrees, mirror, bend_degrees, steepness, tips,
-             tip_changes, drift, max_episodes, seed, shards, bounded_target, out, save_agent, pretrain_tips) -> None:
+             tip_changes, drift, max_episodes, seed, shards, bounded_target, agent_options, out, save_agent,
+             pretrain_tips) -> None:
     """Run many independent agents at once against the synthetic corridor task."""
     from drivers.signals import Stopped, stop_signals
     from drivers.simulated.corridor import TrajectoryError
@@ -61,7 +65,8 @@ def simulate(runs, agent, trajectory, tip_strength, turn_degrees, mirror, bend_d
                                              mirror=mirror, bend_degrees=bend_degrees, steepness=steepness,
                                              tips="single" if tips == "single" else "population",
                                              tip_ranges=tips if isinstance(tips, Path) else None,
-                                             tip_changes=tip_changes, drift=drift, pretrain_tips=pretrain_tips)
+                                             tip_changes=tip_changes, drift=drift, pretrain_tips=pretrain_tips,
+                                             agent_options=tuple(agent_options))
         if out is not None:
             campaign.check_writable(out)
         if save_agent is not None and len(settings.variants) != 1:
@@ -88,6 +93,8 @@ def simulate(runs, agent, trajectory, tip_strength, turn_degrees, mirror, bend_d
         say(f"simulate: {runs} run(s) of {agent}, {tip.describe()} (around the {source}), seed {seed}")
     else:
         say(f"simulate: {runs} run(s) of {agent}, corridor around the {source}, tip strength {tip_strength:g}, seed {seed}")
+    if settings.agent_options:
+        say("simulate: agent options " + ", ".join(f"{name}={value}" for name, value in settings.agent_options))
     model = settings.nonstationarity()
     if model is not None:
         say(f"simulate: the tips change and drift: {model.describe()}")

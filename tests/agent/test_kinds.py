@@ -183,9 +183,9 @@ def test_a_lift_with_a_second_kind_is_saved_in_its_kind_and_reported_with_a_note
 
 
 def test_a_kind_is_given_only_its_own_settings_and_only_those_given():
-    settings = {"bounded_target": False, "gamma": 0.5}
-    assert kinds.get("q-network").options_of(settings) == {"bounded_target": False}
-    assert kinds.get("corridor-planner").options_of(settings) == {}
+    settings = {"bounded_target": False, "gamma": 0.5, "particles": 64, "tip_strength": 2.0}
+    assert kinds.get("q-network").options_of(settings) == {"bounded_target": False, "gamma": 0.5}
+    assert kinds.get("corridor-planner").options_of(settings) == {"particles": 64}
     # None is "not given": the variant keeps its own default rather than being told one
     assert kinds.get("q-network").options_of({"bounded_target": None}) == {}
 

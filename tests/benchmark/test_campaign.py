@@ -101,6 +101,50 @@ def test_every_setting_a_kind_takes_is_one_a_simulation_gives_and_its_memory_pla
     assert ("q-network", {"bounded_target": False}) in seen and ("corridor-planner", {}) in seen
 
 
+def test_agent_options_are_typed_once_and_reach_the_shards_agents_and_the_memory_plan(monkeypatch):
+    from nanofab_cli.agent import kinds
+    from nanofab_cli.benchmark import capacity
+
+    settings = campaign.SimulateSettings(runs=2, agent="plan", agent_options=(("particles", "32"), ("edge", 0.2)))
+    assert settings.agent_options == (("particles", 32), ("edge", 0.2))
+    assert settings.as_dict()["agent_options"] == {"particles": 32, "edge": 0.2}
+    assert dict(settings.agent_settings())["particles"] == 32
+    more = campaign.SimulateSettings(runs=2, agent="plan", agent_options=(("particles", "20000"),))
+    plan = capacity.Plan(2, ("plan",), 150, 1, more.agent_settings())
+    assert plan.peak_bytes() > capacity.Plan(2, ("plan",), 150, 1, settings.agent_settings()).peak_bytes()
+    made = []
+    real = kinds.AgentKind.create
+
+    def recording(self, variant=None, runs=1, seed=0, options=None):
+        agent = real(self, variant, runs, seed=seed, options=options)
+        made.append(agent.config.particles)
+        return agent
+
+    monkeypatch.setattr(kinds.AgentKind, "create", recording)
+    monkeypatch.setattr(campaign.os, "cpu_count", lambda: 1)
+    quick = campaign.SimulateSettings(runs=2, agent="plan", shards=2, agent_options=(("particles", "32"),), **QUICK)
+    campaign.run(quick, campaign.simulated_tip(quick))
+    assert made == [32, 32]  # each shard's agent
+
+
+@pytest.mark.parametrize("options, fragment", [
+    ((("edge", "1"), ("edge", "2")), "--agent-option edge is given twice"),
+    ((("particles", "1.5"),), "particles takes a whole number"),
+    ((("gamma", "0.5"),), "'gamma' is not a setting of the corridor planner"),
+    (("particles=3",), "an agent option is a NAME=VALUE pair"),
+])
+def test_bad_agent_options_are_refused_when_the_settings_are_made(options, fragment):
+    with pytest.raises(ValueError, match=fragment.replace("(", r"\(")):
+        campaign.SimulateSettings(runs=2, agent="plan", agent_options=options)
+
+
+def test_agent_options_for_all_four_variants_must_suit_each():
+    settings = campaign.SimulateSettings(runs=2, agent="all", agent_options=(("gamma", "0.9"),))
+    assert settings.agent_options == (("gamma", 0.9),)
+    with pytest.raises(ValueError, match="rupture-avoidance variant has no environment model"):
+        campaign.SimulateSettings(runs=2, agent="all", agent_options=(("model_fraction", "0.5"),))
+
+
 def test_the_results_name_each_variants_agent_kind_and_the_report_draws_its_figure_by_it():
     from nanofab_cli.agent import kinds
     from nanofab_cli.report.sources import simulate_groups

@@ -176,6 +176,21 @@ def test_the_target_given_or_not_is_recorded_in_the_results(tmp_path, flag, reco
     assert read_results(out)["settings"]["bounded_target"] is recorded
 
 
+def test_agent_options_reach_the_agents_and_are_recorded_in_the_results(tmp_path):
+    runs = {}
+    for particles in ("64", "65"):
+        out = tmp_path / f"r{particles}.json"
+        result = nanofab("simulate", "--agent", "plan", "--runs", "2", "--max-episodes", "3", "--seed", "4",
+                         "--agent-option", f"particles={particles}", "--agent-option", "band_radius=1.8",
+                         "--out", str(out))
+        assert result.returncode == 0, result.stderr
+        assert "agent options particles=" in result.stdout
+        document = read_results(out)
+        assert document["settings"]["agent_options"] == {"particles": int(particles), "band_radius": 1.8}
+        runs[particles] = [(r["episode_lengths"], r["ruptures"]) for r in document["variants"][0]["runs"]]
+    assert runs["64"] != runs["65"]  # the agents were made with them: another particle count, other paths
+
+
 # --- the shard workers end with their parent, however it ends
 
 

@@ -114,6 +114,14 @@ def test_a_target_given_or_left_to_each_variant_is_read(documents, tmp_path, bou
     assert from_results_file(path).groups
 
 
+def test_the_agent_options_a_results_file_records_are_read(documents, tmp_path):
+    document = copy.deepcopy(documents[1])
+    document["settings"]["agent_options"] = {"particles": 64, "edge": 0.2, "flag": True}
+    path = tmp_path / "r.json"
+    path.write_text(json.dumps(document))
+    assert from_results_file(path).groups
+
+
 @pytest.mark.parametrize(
     "change, fragments",
     [
@@ -133,6 +141,13 @@ def test_a_target_given_or_left_to_each_variant_is_read(documents, tmp_path, bou
         (lambda d: d.__setitem__("settings", {"turn_degrees": 1e6}), ["settings.turn_degrees", "within"]),
         (lambda d: d.__setitem__("settings", {"mirror": "yes"}), ["settings.mirror", "true or false"]),
         (lambda d: d.__setitem__("settings", {"bounded_target": "no"}), ["settings.bounded_target", "true or false"]),
+        (lambda d: d.__setitem__("settings", {"agent_options": ["particles", 64]}), ["settings.agent_options"]),
+        (lambda d: d.__setitem__("settings", {"agent_options": {"edge": "big"}}),
+         ["settings.agent_options.edge", "true, false or a finite number"]),
+        (lambda d: d.__setitem__("settings", {"agent_options": {"edge": None}}),
+         ["settings.agent_options.edge", "true, false or a finite number"]),
+        (lambda d: d.__setitem__("settings", {"agent_options": {f"x{i}": 1 for i in range(65)}}),
+         ["settings.agent_options", "more than 64"]),
         (lambda d: d.__setitem__("population", {"ranges": {}}), ["population", "missing field 'tips'"]),
         (lambda d: d.__setitem__("population", {"tips": [{"run": 0}]}), ["population.tips[0]", "missing fields"]),
         (lambda d: d.__setitem__("population", {"tips": [{"run": 0, "turn_degrees": 0, "mirror": False,
