@@ -189,7 +189,11 @@ class SimulateSettings:
         d = asdict(self)
         d["trajectory"] = None if self.trajectory is None else str(self.trajectory)
         d["tip_ranges"] = None if self.tip_ranges is None else str(self.tip_ranges)
-        d["agent_options"] = dict(self.agent_options)
+        # Recorded only where given, so that a campaign without them writes what it wrote before they existed
+        # (the shipped pretrained agents' settings among it).
+        d.pop("agent_options")
+        if self.agent_options:
+            d["agent_options"] = dict(self.agent_options)
         return d
 
 

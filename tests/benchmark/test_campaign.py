@@ -108,6 +108,7 @@ def test_agent_options_are_typed_once_and_reach_the_shards_agents_and_the_memory
     settings = campaign.SimulateSettings(runs=2, agent="plan", agent_options=(("particles", "32"), ("edge", 0.2)))
     assert settings.agent_options == (("particles", 32), ("edge", 0.2))
     assert settings.as_dict()["agent_options"] == {"particles": 32, "edge": 0.2}
+    assert "agent_options" not in campaign.SimulateSettings(runs=2, agent="plan").as_dict()  # as before they existed
     assert dict(settings.agent_settings())["particles"] == 32
     more = campaign.SimulateSettings(runs=2, agent="plan", agent_options=(("particles", "20000"),))
     plan = capacity.Plan(2, ("plan",), 150, 1, more.agent_settings())
