@@ -68,11 +68,15 @@ class PlannerConfig:
     direction_spread: float = 0.12
     """How far the direction may differ, in polar angle and in azimuth (as arc), from where the held paths of
     recent episodes pointed between radial_from / 2 and radial_from (standard deviation, radians)."""
-    band_radius: float = 1.5
+    band_radius: float = 1.8
     """A corridor's radius above `radial_from` (Å). There a rupture means the path missed the narrow band's
-    opening, so it excludes the directions whose axis passes within this radius of it (about the smallest
-    opening's radius: 1.75 Å for the built-in tip, 1.4 Å for a tip of strength 0.8); a held position says
-    little (the corridor is wide between the bands) and is not weighed in the search, only trusted in the plan."""
+    opening, so it excludes the directions whose axis passes within this radius of it; a held position says
+    little (the corridor is wide between the bands) and is not weighed in the search, only trusted in the plan.
+    A little wider than the built-in tip's opening (1.75 Å; 1.4-2.1 Å over the population's strengths): at 1.5 Å
+    each probe lay just beyond the last one's exclusion (a median of 1.94 Å from it), so that each covered much
+    of what the last had; an opening that a near miss passed just outside of is excluded by less than one in
+    the middle (the soft edge), and its exclusion fades with the rupture's evidence, so it is tried later.
+    Chosen on tuning seeds, not the benchmark's (README, ninth session): 1.65, 1.8 and 2.0 against 1.5."""
     predictive_corridors: int = 64
     """Below `radial_from` the plan weighs each position by the chance that the bond holds there averaged over this
     many corridors drawn from the belief (its posterior predictive, `_predictive_hold`), not by the one drawn

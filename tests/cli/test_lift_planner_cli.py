@@ -5,6 +5,7 @@ from pathlib import Path
 
 import torch
 
+from nanofab_cli.agent.planner_config import PlannerConfig
 from nanofab_cli.store import TipStore
 from tests.cli.helpers import kill_mid_episode, nanofab, one_error_line
 
@@ -94,7 +95,7 @@ def test_a_tip_saved_before_a_setting_existed_is_told_which_defaults_it_goes_on_
     again = nanofab("lift", "--tip", "O", "--profiles", str(tmp_path), "--seed", "2", "--max-episodes", "1")
     assert again.returncode in (0, 1), again.stderr
     assert ("tip O: its corridor-planner agent was saved before these settings existed; it goes on with their "
-            "defaults: band_radius = 1.5") in again.stdout
+            f"defaults: band_radius = {PlannerConfig().band_radius:g}") in again.stdout
     # once it has saved an episode its profile records every setting, and the line is not repeated
     third = nanofab("lift", "--tip", "O", "--profiles", str(tmp_path), "--seed", "2", "--max-episodes", "1")
     assert "saved before these settings existed" not in third.stdout

@@ -20,7 +20,7 @@ agent_config:
   inherited_weight: 0.3
   radial_from: 5.0
   direction_spread: 0.12
-  band_radius: 1.5
+  band_radius: 1.8
   predictive_corridors: 64
   window: 10
   centre_pull: 0.05
