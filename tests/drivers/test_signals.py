@@ -1,4 +1,7 @@
-import os
+# A signal is sent to this process with signal.raise_signal: it goes to the calling thread and its handler runs
+# before the call returns, so the order a test asserts cannot depend on the machine's load. os.kill(getpid())
+# lets the kernel pick any thread (torch starts some), whose handler may run after the block has ended; that
+# case is tested on its own (_signal_to_another_thread, and in a subprocess).
 import signal
 
 import pytest
@@ -21,7 +24,7 @@ def test_every_catchable_stop_signal_is_routed_to_the_callback_and_the_old_handl
     before = {s: signal.getsignal(s) for s in signals.STOP_SIGNALS}
     with signals.stop_signals(seen.append):
         for signum in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP, signal.SIGQUIT):
-            os.kill(os.getpid(), signum)
+            signal.raise_signal(signum)
     assert seen == [signal.SIGINT, signal.SIGTERM, signal.SIGHUP, signal.SIGQUIT]
     assert {s: signal.getsignal(s) for s in signals.STOP_SIGNALS} == before
 
@@ -32,8 +35,8 @@ def test_a_signal_the_process_ignores_stays_ignored(default_dispositions):
     signal.signal(signal.SIGHUP, signal.SIG_IGN)
     with signals.stop_signals(seen.append):
         assert signal.getsignal(signal.SIGHUP) is signal.SIG_IGN
-        os.kill(os.getpid(), signal.SIGHUP)
-        os.kill(os.getpid(), signal.SIGTERM)
+        signal.raise_signal(signal.SIGHUP)
+        signal.raise_signal(signal.SIGTERM)
     assert seen == [signal.SIGTERM]
     assert signal.getsignal(signal.SIGHUP) is signal.SIG_IGN
 
@@ -42,7 +45,7 @@ def test_a_signal_during_a_deferred_block_arrives_only_after_it():
     seen = []
     with signals.stop_signals(lambda signum: seen.append(("handler", signum))):
         with signals.deferred():
-            os.kill(os.getpid(), signal.SIGTERM)
+            signal.raise_signal(signal.SIGTERM)
             seen.append(("inside", None))
         seen.append(("after", None))
     assert seen == [("inside", None), ("handler", signal.SIGTERM), ("after", None)]
@@ -106,7 +109,7 @@ class _Source:
         self.level = volts
         self.writes.append(volts)
         if len(self.writes) == 2:  # a stop signal in the middle of the ramp
-            os.kill(os.getpid(), signal.SIGTERM)
+            signal.raise_signal(signal.SIGTERM)
 
     def close(self):
         pass
@@ -161,7 +164,7 @@ def test_nested_deferred_blocks_deliver_once_at_the_outermost_end():
     with signals.stop_signals(seen.append):
         with signals.deferred():
             with signals.deferred():
-                os.kill(os.getpid(), signal.SIGHUP)
+                signal.raise_signal(signal.SIGHUP)
             seen.append("inner ended")
         seen.append("outer ended")
     assert seen == ["inner ended", signal.SIGHUP, "outer ended"]
