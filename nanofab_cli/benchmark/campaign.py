@@ -25,8 +25,7 @@ from drivers.simulated.corridor import load_trajectory
 from drivers.simulated.nonstationary import Nonstationarity
 from drivers.simulated.population import DrawnTip, TipRanges, draw_tip, load_ranges
 from drivers.simulated.tip import SimulatedTip
-from nanofab_cli.agent import VARIANTS
-from nanofab_cli.agent import kinds
+from nanofab_cli.agent import VARIANTS, kinds
 from nanofab_cli.agent.kinds import Q_NETWORK
 
 from nanofab_cli.files import nearest_existing, write_test_problem

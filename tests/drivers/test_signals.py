@@ -41,7 +41,7 @@ def test_a_signal_the_process_ignores_stays_ignored(default_dispositions):
     assert signal.getsignal(signal.SIGHUP) is signal.SIG_IGN
 
 
-def test_a_signal_during_a_deferred_block_arrives_only_after_it():
+def test_a_signal_during_a_deferred_block_arrives_only_after_it(default_dispositions):
     seen = []
     with signals.stop_signals(lambda signum: seen.append(("handler", signum))):
         with signals.deferred():
@@ -115,7 +115,7 @@ class _Source:
         pass
 
 
-def test_a_stop_signal_whose_handler_raises_cannot_cut_a_return_to_zero_short():
+def test_a_stop_signal_whose_handler_raises_cannot_cut_a_return_to_zero_short(default_dispositions):
     source = _Source()
     envelope = OffsetEnvelope(source, {"x": ChannelLimits(-1, 1, 0.1, 1e6)}, sleep=lambda s: None)
 
@@ -159,7 +159,7 @@ def test_a_signal_whose_default_action_ends_the_process_waits_for_the_deferred_b
     assert result.returncode == -signal.SIGTERM
 
 
-def test_nested_deferred_blocks_deliver_once_at_the_outermost_end():
+def test_nested_deferred_blocks_deliver_once_at_the_outermost_end(default_dispositions):
     seen = []
     with signals.stop_signals(seen.append):
         with signals.deferred():
