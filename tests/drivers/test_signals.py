@@ -1,7 +1,8 @@
-# A signal is sent to this process with signal.raise_signal: it goes to the calling thread and its handler runs
-# before the call returns, so the order a test asserts cannot depend on the machine's load. os.kill(getpid())
-# lets the kernel pick any thread (torch starts some), whose handler may run after the block has ended; that
-# case is tested on its own (_signal_to_another_thread, and in a subprocess).
+# A test that sends a stop signal in this process sets the stop signals to their defaults first (default_dispositions):
+# a process started by nohup ignores SIGHUP, one started in the background by a shell ignores SIGINT. It sends
+# the signal with signal.raise_signal, to the calling thread, whose handler runs before the call returns; a
+# signal taken by another thread (os.kill lets the kernel pick any that does not block it) is tested on its own
+# (_signal_to_another_thread, and in a subprocess).
 import signal
 
 import pytest
