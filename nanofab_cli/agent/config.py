@@ -138,6 +138,12 @@ p = 0.013; README, "The experiment"). The other two variants were not measured w
 and keep ours. A setting given explicitly (Agent.create's options, `simulate --paper-target`) wins."""
 
 
+WITH_MODEL = ("both", "model-based")
+"""The variants that train on the environment model's samples (Dyna); the others' model_fraction is 0."""
+WITH_AVOIDANCE = ("both", "rupture-avoidance")
+"""The variants with rupture avoidance (their own T_train); the others train at T_act."""
+
+
 def variant_config(variant: str, base: AgentConfig | None = None,
                    options: Mapping[str, object] | None = None) -> AgentConfig:
     """The configuration of one of the four variants of Fig. 2D: `base` (default: AgentConfig()), the
@@ -145,23 +151,21 @@ def variant_config(variant: str, base: AgentConfig | None = None,
     if variant not in VARIANTS:
         raise ValueError(f"unknown agent variant {variant!r}; choose one of {', '.join(VARIANTS)}")
     base = replace(base or AgentConfig(), **{**VARIANT_DEFAULTS.get(variant, {}), **(options or {})})
-    with_model = variant in ("both", "model-based")
-    with_avoidance = variant in ("both", "rupture-avoidance")
     return replace(
         base,
-        model_fraction=base.model_fraction if with_model else 0.0,
-        T_train=base.T_train if with_avoidance else base.T_act,
+        model_fraction=base.model_fraction if variant in WITH_MODEL else 0.0,
+        T_train=base.T_train if variant in WITH_AVOIDANCE else base.T_act,
     )
 
 
 def _check_variant_options(variant: str, options: Mapping[str, Any]) -> AgentConfig:
     """The variant's configuration with `options`; a ValueError for a setting the variant fixes itself."""
-    if variant in ("rupture-avoidance", "baseline") and "model_fraction" in options:
+    if variant not in WITH_MODEL and "model_fraction" in options:
         raise ValueError(f"model_fraction: the {variant} variant has no environment model (its model_fraction is 0); "
-                         f"give it to both or model-based")
-    if variant in ("model-based", "baseline") and "T_train" in options:
+                         f"give it to {' or '.join(WITH_MODEL)}")
+    if variant not in WITH_AVOIDANCE and "T_train" in options:
         raise ValueError(f"T_train: the {variant} variant has no rupture avoidance (it trains at T_act); "
-                         f"give it to both or rupture-avoidance")
+                         f"give it to {' or '.join(WITH_AVOIDANCE)}")
     return variant_config(variant, options=options)
 
 
