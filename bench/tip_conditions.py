@@ -1,6 +1,7 @@
 """Benchmark of agents on the conditions of a real experiment: the built-in tip, a population, tip changes, drift.
 
     .venv/bin/python bench/tip_conditions.py --out bench/out [--agent both] [--conditions builtin,population,changes,drift]
+        [--agent-option NAME=VALUE ...]
 
 Each condition is one `nanofab simulate` campaign (its runs in shards, in parallel on the machine's cores):
 
@@ -13,7 +14,9 @@ Each condition is one `nanofab simulate` campaign (its runs in shards, in parall
 Every agent of `--agent` (repeatable) is run on each. The results files go to `--out` (one per condition and
 agent, as `simulate --out` writes them, so `nanofab report` reads them); then the table is printed:
 successes, P(agent failure), median n [Q1-Q3] and the wall time. With `--table-only` the table is printed from
-the files already in `--out`. Timings are printed, never asserted.
+the files already in `--out`. `--agent-option NAME=VALUE` (repeatable) sets an agent's setting for every run, as
+`simulate --agent-option` does, so every `--agent` must take it (one kind of agent); the results files record it.
+Timings are printed, never asserted.
 """
 
 from __future__ import annotations
@@ -43,8 +46,25 @@ WORDS = {
 }
 
 
-def run_condition(condition: str, agent: str, out: Path) -> Path:
-    settings = campaign.SimulateSettings(agent=agent, **CONDITIONS[condition])
+def agent_options(given: list[str]) -> tuple[tuple[str, str], ...]:
+    """`--agent-option` texts as NAME=VALUE pairs, the values as text (the agent's kind types them); a ValueError
+    names one that is not NAME=VALUE."""
+    pairs = []
+    for text in given:
+        name, equals, value = text.partition("=")
+        if not equals or not name.strip().isidentifier() or not value.strip():
+            raise ValueError(f"--agent-option {text[:60]!r} is not NAME=VALUE (e.g. particles=1024)")
+        pairs.append((name.strip(), value.strip()))
+    return tuple(pairs)
+
+
+def settings_of(condition: str, agent: str, options: tuple[tuple[str, str], ...] = ()) -> campaign.SimulateSettings:
+    """The campaign of one condition and agent; a ValueError says what is wrong with the agent or its options."""
+    return campaign.SimulateSettings(agent=agent, agent_options=options, **CONDITIONS[condition])
+
+
+def run_condition(condition: str, agent: str, out: Path, options: tuple[tuple[str, str], ...] = ()) -> Path:
+    settings = settings_of(condition, agent, options)
     settings.check_capacity()
     started = time.perf_counter()
     tips = campaign.campaign_tips(settings)
@@ -81,17 +101,26 @@ def main() -> None:
     parser.add_argument("--agent", action="append", help="An agent variant (repeatable); default: both.")
     parser.add_argument("--conditions", default=",".join(CONDITIONS), help="Comma-separated, of: " + ", ".join(CONDITIONS))
     parser.add_argument("--table-only", action="store_true", help="Print the table of the files already in --out.")
+    parser.add_argument("--agent-option", action="append", default=[], metavar="NAME=VALUE",
+                        help="A setting of the agents for every run (repeatable), as simulate --agent-option.")
     args = parser.parse_args()
     agents = args.agent or ["both"]
     conditions = [c.strip() for c in args.conditions.split(",") if c.strip()]
     unknown = [c for c in conditions if c not in CONDITIONS]
     if unknown:
         parser.error(f"unknown condition(s) {', '.join(unknown)}; choose from {', '.join(CONDITIONS)}")
+    try:
+        options = agent_options(args.agent_option)
+        for condition in conditions:  # every campaign checked before the first one runs
+            for agent in agents:
+                settings_of(condition, agent, options)
+    except ValueError as exc:
+        parser.error(str(exc))
     args.out.mkdir(parents=True, exist_ok=True)
     if not args.table_only:
         for condition in conditions:
             for agent in agents:
-                run_condition(condition, agent, args.out)
+                run_condition(condition, agent, args.out, options)
     print(table(args.out, conditions, agents))
 
 
