@@ -35,8 +35,13 @@ class PlannerConfig:
     """Corridors in the belief, per run."""
     start_speed: float = 0.1
     """The greatest lateral speed a corridor may leave the bonding point with (Å per 0.1 Å layer)."""
-    speed_noise: float = 0.02
-    """How much a corridor's lateral speed may change per layer (standard deviation, Å per layer)."""
+    speed_noise: float = 0.1
+    """How much a corridor's lateral speed may change per layer (standard deviation, Å per layer; the speed stays
+    within what a path can do, 0 to one lateral step, 0.3 Å). A third of that top speed, so that a corridor may lean
+    out as fast as a path can within a few layers, as the built-in one does between z = 2 and 3 Å (from 0.09 to 0.22
+    Å a layer); its heading stays smooth (heading_noise). At 0.02 (before 2026-12-23's tenth session) the draws
+    leaned out too slowly, and the probes of the plane rule and the lower band fell behind the corridor and missed
+    it by a little, one after another. Chosen on tuning seeds, not the benchmark's (README, tenth session)."""
     heading_noise: float = 0.01
     """How much its heading may change per layer besides its turn rate (standard deviation, radians)."""
     turn_rate_spread: float = 0.014

@@ -169,10 +169,13 @@ def test_above_the_bonding_region_a_drawn_corridor_keeps_its_direction_from_the_
     assert max(polar_changes) > 0.02
 
 
-def _probe(agent, layer):
-    """Another episode along the drawn corridor that ruptured at `layer`; its lateral position (Å) there."""
+def _probe(agent, layer, held=None):
+    """Another episode along the drawn corridor that ruptured at `layer`; its lateral position (Å) there. With `held`
+    (lattice positions up to some layer) it takes that path up to there, as the plan keeps to a held path."""
     path = torch.round(agent.corridor[0, :, :2] / 0.3).to(torch.int16)
     path[0] = 0
+    if held is not None:
+        path[: len(held)] = held
     trail = torch.zeros(1, 1, LAYERS + 1, 2, dtype=torch.int16)
     trail[0, 0, : layer + 1] = path[: layer + 1]
     outcome = torch.zeros(1, 1, LAYERS + 1, dtype=torch.int8)
@@ -200,7 +203,9 @@ def test_above_the_bonding_region_each_rupture_moves_the_choice_to_a_direction_n
     agent = small(runs=1, seed=1)
     _with_path(agent, _radial_path(LAYERS), held_to=50)
     agent.train()
-    probes = [_probe(agent, 120) for _ in range(8)]
+    # Each probe keeps to the held path through the bonding region, so that where the held paths pointed (the
+    # search's prior) stays put and only the ruptures above it move the choice.
+    probes = [_probe(agent, 120, held=_radial_path(LAYERS)[:51]) for _ in range(8)]
     for i, later in enumerate(probes):
         for earlier in probes[:i]:
             # Each new choice passes the layer of the ruptures away from every earlier one (the directions within

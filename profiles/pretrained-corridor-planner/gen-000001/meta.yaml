@@ -7,7 +7,7 @@ agent_kind: corridor-planner
 agent_config:
   particles: 384
   start_speed: 0.1
-  speed_noise: 0.02
+  speed_noise: 0.1
   heading_noise: 0.01
   turn_rate_spread: 0.014
   turn_rate_noise: 0.001
@@ -31,10 +31,10 @@ agent_config:
 experiments:
 - number: 0
   state: success
-  n: 8
+  n: 5
   started: null
   ended: null
-  source: nanofab simulate, run 1
+  source: nanofab simulate, run 3
   settings:
     runs: 4
     agent: plan
@@ -54,4 +54,4 @@ experiments:
     drift: 0.0
     pretrain_tips: null
   confirmation: null
-episodes_in_memory: 8
+episodes_in_memory: 5
