@@ -382,7 +382,9 @@ def test_ctrl_c_while_the_population_is_drawn_is_one_line_and_writes_nothing(tmp
         pass
     time.sleep(1.0)
     process.send_signal(signal.SIGINT)
-    _, err = process.communicate(timeout=60)
+    # A guard against a hang, not a measure of speed: it took 5 s alone, and over 60 s on 2 cores shared with
+    # the suite and two benchmark campaigns.
+    _, err = process.communicate(timeout=300)
     assert process.returncode == 130
     assert err.strip() == "nanofab: error: aborted: interrupted (Ctrl-C); nothing was written"
     assert not out.exists()
