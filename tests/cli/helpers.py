@@ -5,6 +5,10 @@ import subprocess
 import sys
 import time
 
+RUN_TIMEOUT_S = 180
+"""How long a test waits for a lift on an emulated instrument: a guard against a hang, not a timing (on 2 loaded
+cores a lift has taken over 60 s)."""
+
 
 def nanofab(*args, cwd=None, env=None, timeout=300):
     """Run the real console entry point in a subprocess; returns the CompletedProcess."""

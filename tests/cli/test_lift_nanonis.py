@@ -18,7 +18,7 @@ import pytest
 
 from drivers.station import load_station
 from nanofab_cli.store import TipStore
-from tests.cli.helpers import run_in_process
+from tests.cli.helpers import RUN_TIMEOUT_S, run_in_process
 from tests.cli.nanonis_lab import (
     assert_steps_within,
     assert_within_limits,
@@ -29,7 +29,6 @@ from tests.cli.nanonis_lab import (
 )
 
 TIP = "D"
-RUN_TIMEOUT_S = 180  # a guard against a hang, not a timing: on 2 loaded cores a lift has taken over 60 s
 SET_COMMANDS = ("FolMe.XYPosSet", "FolMe.SpeedSet", "ZCtrl.ZPosSet", "ZCtrl.OnOffSet", "ZCtrl.Withdraw")
 
 

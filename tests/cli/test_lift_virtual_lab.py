@@ -17,7 +17,7 @@ import pytest
 
 from nanofab_cli.episode.session import starting_memory
 from nanofab_cli.store import TipStore
-from tests.cli.helpers import nanofab
+from tests.cli.helpers import RUN_TIMEOUT_S, nanofab
 from tests.cli.lab import (
     WIDE_TIP,
     assert_within_envelope,
@@ -31,7 +31,6 @@ from tests.cli.lab import (
 )
 
 TIP = "D"
-RUN_TIMEOUT_S = 180  # a guard against a hang, not a timing: on 2 loaded cores a lift has taken over 60 s
 
 
 def lift_args(station, profiles, *extra):

@@ -18,8 +18,9 @@ import time
 import pytest
 
 from drivers.signals import describe
+from tests.cli.helpers import RUN_TIMEOUT_S
 from tests.cli.lab import assert_within_envelope, output_history, outputs, running_lab, write_station
-from tests.cli.test_lift_virtual_lab import RUN_TIMEOUT_S, TIP, assert_profile_whole, lift, lift_args, steps_logged
+from tests.cli.test_lift_virtual_lab import TIP, assert_profile_whole, lift, lift_args, steps_logged
 
 PROMPT = "resume, discard or quit?"
 
