@@ -376,14 +376,15 @@ def test_ctrl_c_while_the_population_is_drawn_is_one_line_and_writes_nothing(tmp
     out = tmp_path / "r.json"
     process = subprocess.Popen([sys.executable, "-m", "nanofab_cli", "simulate", "--runs", "400", "--agent", "both",
                                 "--tips", "population", "--out", str(out)],
-                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                               # a test run in the background inherits an ignored SIGINT; a terminal's command does not
+                               preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     deadline = time.monotonic() + 60
     while "drawing the tips" not in process.stdout.readline() and time.monotonic() < deadline:
         pass
     time.sleep(1.0)
     process.send_signal(signal.SIGINT)
-    # A guard against a hang, not a measure of speed: it took 5 s alone, and over 60 s on 2 cores shared with
-    # the suite and two benchmark campaigns.
+    # A guard against a hang, not a measure of speed (it takes about 5 s).
     _, err = process.communicate(timeout=300)
     assert process.returncode == 130
     assert err.strip() == "nanofab: error: aborted: interrupted (Ctrl-C); nothing was written"
