@@ -28,6 +28,7 @@ from pathlib import Path
 
 from nanofab_cli.benchmark import campaign
 from nanofab_cli.benchmark.results import episode_statistics
+from nanofab_cli.cli.params import named_setting
 
 DRIFT_ANGSTROM_PER_STEP = 0.003
 """0.42 Å over a whole lift of 140 steps (README, "Tips that change and drift", says why this value)."""
@@ -47,15 +48,12 @@ WORDS = {
 
 
 def agent_options(given: list[str]) -> tuple[tuple[str, str], ...]:
-    """`--agent-option` texts as NAME=VALUE pairs, the values as text (the agent's kind types them); a ValueError
-    names one that is not NAME=VALUE."""
-    pairs = []
-    for text in given:
-        name, equals, value = text.partition("=")
-        if not equals or not name.strip().isidentifier() or not value.strip():
-            raise ValueError(f"--agent-option {text[:60]!r} is not NAME=VALUE (e.g. particles=1024)")
-        pairs.append((name.strip(), value.strip()))
-    return tuple(pairs)
+    """`--agent-option` texts as NAME=VALUE pairs, as `simulate` reads them (`params.named_setting`), the values
+    as text (the agent's kind types them); a ValueError names one that is not NAME=VALUE."""
+    try:
+        return tuple(named_setting(text) for text in given)
+    except ValueError as exc:
+        raise ValueError(f"--agent-option {exc}") from None
 
 
 def settings_of(condition: str, agent: str, options: tuple[tuple[str, str], ...] = ()) -> campaign.SimulateSettings:

@@ -143,6 +143,15 @@ class Count(click.ParamType):
         return number
 
 
+def named_setting(given: str) -> tuple[str, str]:
+    """NAME=VALUE as (name, value), both stripped, the value left as text; a ValueError says it is not one."""
+    name, equals, text = given.partition("=")
+    name = name.strip()
+    if not equals or not name.isidentifier() or not text.strip():
+        raise ValueError(f"{given[:60]!r} is not NAME=VALUE (e.g. particles=1024)")
+    return name, text.strip()
+
+
 class NamedSetting(click.ParamType):
     """NAME=VALUE: a setting by name, the value left as text for whoever knows its type (`--agent-option`)."""
 
@@ -151,11 +160,10 @@ class NamedSetting(click.ParamType):
     def convert(self, value, param, ctx):
         if isinstance(value, tuple):
             return value
-        name, equals, text = str(value).partition("=")
-        name = name.strip()
-        if not equals or not name.isidentifier() or not text.strip():
-            self.fail(f"{str(value)[:60]!r} is not NAME=VALUE (e.g. particles=1024)", param, ctx)
-        return name, text.strip()
+        try:
+            return named_setting(str(value))
+        except ValueError as exc:
+            self.fail(str(exc), param, ctx)
 
 
 class FiniteNumber(click.ParamType):
