@@ -61,8 +61,10 @@ def settings_of(condition: str, agent: str, options: tuple[tuple[str, str], ...]
     return campaign.SimulateSettings(agent=agent, agent_options=options, **CONDITIONS[condition])
 
 
-def run_condition(condition: str, agent: str, out: Path, options: tuple[tuple[str, str], ...] = ()) -> Path:
-    settings = settings_of(condition, agent, options)
+def run_condition(condition: str, agent: str, out: Path, options: tuple[tuple[str, str], ...] = (),
+                  settings: campaign.SimulateSettings | None = None) -> Path:
+    """One campaign, its results written to `out`; `settings` are its settings if they were built already."""
+    settings = settings or settings_of(condition, agent, options)
     settings.check_capacity()
     started = time.perf_counter()
     tips = campaign.campaign_tips(settings)
@@ -107,18 +109,16 @@ def main() -> None:
     unknown = [c for c in conditions if c not in CONDITIONS]
     if unknown:
         parser.error(f"unknown condition(s) {', '.join(unknown)}; choose from {', '.join(CONDITIONS)}")
-    try:
+    try:  # every campaign's settings checked before the first one runs
         options = agent_options(args.agent_option)
-        for condition in conditions:  # every campaign checked before the first one runs
-            for agent in agents:
-                settings_of(condition, agent, options)
+        campaigns = {(condition, agent): settings_of(condition, agent, options)
+                     for condition in conditions for agent in agents}
     except ValueError as exc:
         parser.error(str(exc))
     args.out.mkdir(parents=True, exist_ok=True)
     if not args.table_only:
-        for condition in conditions:
-            for agent in agents:
-                run_condition(condition, agent, args.out, options)
+        for (condition, agent), settings in campaigns.items():
+            run_condition(condition, agent, args.out, options, settings)
     print(table(args.out, conditions, agents))
 
 
