@@ -15,7 +15,8 @@ nothing learned by gradient:
    edge of width `edge`; distances are measured across the corridor's tilted axis, `_tube_distance`).
    Evidence counts less the older it is (`memory` per episode), because the apex can change; what a
    pretrained memory knew of another tip counts `inherited_weight` as much at first, and fades with this
-   tip's episodes. Before each episode one corridor is drawn from it by tracing one particle's ancestry
+   tip's episodes, and all of it counts at most `inherited_floor` against a corridor (the new tip may be
+   unlike the other). Before each episode one corridor is drawn from it by tracing one particle's ancestry
    down the layers (Thompson sampling): where the evidence is thick the draws agree; above it they differ,
    so the agent tries a new way through the narrow lower band in proportion to its uncertainty.
 2. **Search, above it.** There the corridor keeps its direction from the bonding point (the molecule is
@@ -24,7 +25,8 @@ nothing learned by gradient:
    candidate directions and turn rates about where the held paths pointed at the top of the bonding region,
    with a Gaussian prior; a rupture up there excludes the candidates whose axis passes near it, a held
    position (which the wide middle of the corridor says little about) is not weighed, and the candidate
-   of the greatest posterior is taken. The band lets the path through at one opening, so the most probable
+   of the greatest posterior is taken; a recent successful path (another tip's too) draws it to its way
+   (`_success_pull`). The band lets the path through at one opening, so the most probable
    directions are tried first and each rupture moves the choice on to the next one not yet excluded;
    sampling instead spread the probes over the whole prior and tried the same directions again.
 3. **Plan.** Over the lattice layers, a dynamic programme finds from every position of a window around
@@ -51,8 +53,8 @@ import torch
 
 from nanofab_cli.agent import lattice
 from nanofab_cli.agent.planner_config import (ANGLE_STEPS, EMPTY, HELD, INHERITED, LAYERS, PREDICTIVE_LAYERS,
-                                              RATE_STEPS, RUPTURED, SEARCH_CHUNK, SEARCH_ROWS, VARIANTS, PlannerConfig,
-                                              config_with, saved_config)
+                                              RATE_STEPS, RUPTURED, SEARCH_CHUNK, SEARCH_ROWS, SUCCESS_LAYER_STRIDE,
+                                              SUCCESS_ROWS, VARIANTS, PlannerConfig, config_with, saved_config)
 
 _LATERAL = torch.tensor(lattice.LATERAL_STEP_ANGSTROM)
 _ACTION_LATERAL = lattice.ACTION_STEPS[:, :2]  # (5, 2) lateral lattice step of each action
@@ -156,10 +158,14 @@ class CorridorPlanner:
         self.episodes += 1
         self._current.fill_(-1)
 
+    @torch.inference_mode()
     def mark_inherited(self) -> None:
-        """Everything recorded so far came from another tip: it is kept, with inherited_weight."""
+        """Everything recorded so far came from another tip: it is kept, with inherited_weight, and the corridor
+        of the first episode is drawn again from the evidence so weighed (with the generator as it stands, reseeded
+        for the new tip where a tip is handed the memory), not the one the other tip would have taken next."""
         self.recorded = torch.where(self.recorded >= 0, torch.full_like(self.recorded, INHERITED), self.recorded)
         self.episodes.zero_()
+        self._draw()
 
     def reseed(self, seed: int) -> None:
         self.generator.manual_seed(seed)
@@ -227,6 +233,10 @@ class CorridorPlanner:
         parents[0] = torch.arange(m)
         identity = torch.arange(m).expand(runs, m)
         limit = lattice.LATERAL_STEP_ANGSTROM
+        # What each particle has so far lost to another tip's evidence, all of it (the loss stops at inherited_floor).
+        inherited = (self.recorded == INHERITED).unsqueeze(1)  # (runs, 1, rows)
+        floored = cfg.inherited_floor > 0 and bool(inherited.any())
+        spent = torch.zeros(runs, m)
         for k in range(1, top + 1):
             turn_rate = turn_rate + cfg.turn_rate_noise * torch.randn(runs, m, generator=g)
             heading = heading + turn_rate + cfg.heading_noise * torch.randn(runs, m, generator=g)
@@ -245,8 +255,15 @@ class CorridorPlanner:
                 d = _tube_distance(position[:, :, k], centre, velocity)  # (runs, m, rows)
                 margin = (radius.unsqueeze(-1) - d) / cfg.edge  # > 0 inside
                 sign = here.float().unsqueeze(1)  # +1 held, -1 ruptured, 0 none
-                log_weight = log_weight + (torch.nn.functional.logsigmoid(sign * margin)
-                                           * (sign != 0) * weight.unsqueeze(1)).sum(dim=-1)
+                loss = torch.nn.functional.logsigmoid(sign * margin) * (sign != 0) * weight.unsqueeze(1)
+                if floored:
+                    theirs = (loss * inherited).sum(dim=-1)  # (runs, m)
+                    floor = -cfg.inherited_floor
+                    log_weight = (log_weight + (loss * ~inherited).sum(dim=-1)
+                                  + (spent + theirs).clamp(min=floor) - spent.clamp(min=floor))
+                    spent = spent + theirs
+                else:
+                    log_weight = log_weight + loss.sum(dim=-1)
             parent = identity
             log_weight = log_weight - log_weight.max(dim=1, keepdim=True).values
             w = log_weight.exp()
@@ -258,6 +275,7 @@ class CorridorPlanner:
                 centre = centre.gather(1, parent.unsqueeze(-1).expand(-1, -1, 2))
                 heading, turn_rate, speed = heading.gather(1, parent), turn_rate.gather(1, parent), speed.gather(1, parent)
                 log_radius = log_radius.gather(1, parent)
+                spent = spent.gather(1, parent)
                 log_weight = torch.where(resample.unsqueeze(1), torch.zeros_like(log_weight), log_weight)
             parents[k] = parent
             states[k] = torch.cat([centre, log_radius.exp().unsqueeze(-1)], dim=-1)
@@ -285,8 +303,9 @@ class CorridorPlanner:
 
         Each candidate direction (`_DirectionGrid`) leaves the drawn centre at radial_from (`start`, runs x 2)
         for its polar angle and an azimuth that turns at its rate, as a bent tip's does. Their prior is centred
-        where the held paths of recent episodes pointed between radial_from / 2 and radial_from (`believed`,
-        the particles' mean there, until a path has got so far), spread by direction_spread in both angles and
+        where the held paths of recent episodes pointed between radial_from / 2 and radial_from (this tip's own
+        once one has got so far, another tip's before; `believed`, the particles' mean there, until a path has got
+        so far), spread by direction_spread in both angles and
         by turn_rate_spread in the rate. A rupture above radial_from excludes the candidates whose axis passes
         within band_radius of it, through the soft edge, by the rupture's evidence weight; a held position there
         says nothing (the corridor is wide between the bands). The candidate of the greatest posterior is
@@ -294,8 +313,12 @@ class CorridorPlanner:
         rupture moving the choice on to the next, as a search for one hidden opening should."""
         cfg = self.config
         low, top = cfg.radial_layer // 2, cfg.radial_layer
-        pointed = _held_direction(position[:, :, low + 1: top + 1], self.outcome[:, :, low + 1: top + 1],
-                                  weight, low + 1)
+        # This tip's own paths where one has got so far; until then another tip's (a pretrained memory's), whose
+        # direction a turned tip does not share.
+        region, outcome = position[:, :, low + 1: top + 1], self.outcome[:, :, low + 1: top + 1]
+        pointed = _held_direction(region, outcome, torch.where(self.recorded >= 0, weight, 0.0), low + 1)
+        theirs = _held_direction(region, outcome, weight, low + 1)
+        pointed = torch.where(torch.isnan(pointed), theirs, pointed)
         z = max(top, 1) * lattice.Z_STEP_ANGSTROM  # at layer 0 (radial_from below 0.05 Å) the direction is up
         fallback = torch.cat([believed, torch.full((self.runs, 1), z)], dim=1)
         pointed = torch.where(torch.isnan(pointed), fallback / fallback.norm(dim=1, keepdim=True), pointed)
@@ -307,6 +330,10 @@ class CorridorPlanner:
         ruptured = (self.outcome == RUPTURED) & (layers > top)
         rupture_layer = (ruptured * layers).amax(dim=-1)  # (runs, rows)
         rows = weight.shape[1]
+        # Each run's heaviest successful rows (those that held up to the success height).
+        lifted = (self.outcome[:, :, LAYERS] == HELD) if rows else torch.zeros(self.runs, 0, dtype=torch.bool)
+        k = min(SUCCESS_ROWS, rows)
+        success_weight, success = torch.where(lifted, weight, torch.tensor(0.0)).topk(k, dim=1)
         chosen = torch.empty(self.runs, LAYERS - top, 2)
         for first in range(0, self.runs, SEARCH_CHUNK):
             part = slice(first, first + SEARCH_CHUNK)
@@ -323,9 +350,42 @@ class CorridorPlanner:
                 margin = (cfg.band_radius - _axis_distance(point.transpose(1, 2) - c, v)) / cfg.edge  # (n, H, r)
                 evidence = (weight[part, lo: lo + SEARCH_ROWS] * (layer > 0)).unsqueeze(1)
                 score = score + (torch.nn.functional.logsigmoid(-margin) * evidence).sum(dim=-1)
+            score = score + self._success_pull(centre, velocity, position[part, :, top + 1:], success[part],
+                                               success_weight[part])
             best = score.argmax(dim=1)
             chosen[part] = centre[torch.arange(centre.shape[0]), best]
         return chosen
+
+    def _success_pull(self, centre: torch.Tensor, velocity: torch.Tensor, position: torch.Tensor,
+                      success: torch.Tensor, weight: torch.Tensor) -> torch.Tensor:
+        """(n, H) what each candidate direction gains by keeping near the recent successful paths above
+        radial_from: for each of a run's SUCCESS_ROWS heaviest successful rows (`success`, (n, k) row indices, with
+        their evidence weights (n, k); weight 0: none), success_pull times its evidence weight times the mean over
+        the layers up there (every SUCCESS_LAYER_STRIDE-th) of how near the candidate's axis passes the path: 1
+        within half band_radius, falling linearly to 0 one band_radius farther out.
+
+        A successful path passed the upper band's opening somewhere above radial_from, so a direction that keeps
+        close to it all the way up passes it too (within half band_radius, because the path itself may have passed
+        near the opening's edge), and one beside it likely: a steeper or weaker tip's opening lies near the other
+        tip's. A gain that ends 1.5 band_radius out, not a cost that grows with the distance: a direction far from
+        another tip's success (a turned tip's) is not drawn towards it, so the search among those is ordered as
+        without it. Without the pull a pretrained memory's success (another tip's, weighed inherited_weight)
+        counted for nothing up there, and the search tried again what the other tip had excluded before it went
+        the way that tip had lifted. A rupture of this tip's own on that way outweighs even its own success (an
+        exclusion costs up to band_radius / edge = 15 times the rupture's weight, the pull at most success_pull,
+        12, times the success's)."""
+        cfg = self.config
+        pull = torch.zeros(centre.shape[0], centre.shape[1])
+        centre, velocity = centre[:, :, ::SUCCESS_LAYER_STRIDE], velocity[:, :, ::SUCCESS_LAYER_STRIDE]
+        for j in range(success.shape[1]):
+            w = weight[:, j]
+            if not bool((w > 0).any()):
+                continue
+            path = position[torch.arange(position.shape[0]), success[:, j], ::SUCCESS_LAYER_STRIDE]  # (n, U', 2)
+            d = _axis_distance(path.unsqueeze(1) - centre, velocity)  # (n, H, U')
+            near = (1 - (d - cfg.band_radius / 2) / cfg.band_radius).clamp(0.0, 1.0)
+            pull = pull + w.unsqueeze(1) * near.mean(dim=-1)
+        return cfg.success_pull * pull
 
     def _centre_index(self) -> torch.Tensor:
         """(runs, layers + 1, 2) the drawn centre as the nearest lateral lattice index; the origin at layer 0."""

@@ -82,6 +82,20 @@ class PlannerConfig:
     of what the last had; an opening that a near miss passed just outside of is excluded by less than one in
     the middle (the soft edge), and its exclusion fades with the rupture's evidence, so it is tried later.
     Chosen on tuning seeds, not the benchmark's (README, ninth session): 1.65, 1.8 and 2.0 against 1.5."""
+    success_pull: float = 12.0
+    """What a candidate direction above `radial_from` that keeps near a recent successful path all the way up gains
+    in the search (`_success_pull`, log posterior per unit of the path's evidence weight; 0: nothing, as before
+    2026-12-23's eleventh session). 12: another tip's success (at inherited_weight 0.3) outweighs the prior of a
+    direction 2.7 direction_spreads from where the held paths pointed; a rupture of this tip's own there (up to
+    15 at weight 1) outweighs even this tip's own success. Chosen on tuning tips (README, eleventh session)."""
+    inherited_floor: float = 5.0
+    """The most another tip's evidence, all of it as weighed, can count against a corridor in the filter (nats;
+    0: no limit, as before 2026-12-23's eleventh session). A pretrained memory is either about a tip like this
+    one or not: a corridor that keeps to the other tip's paths is preferred by up to e^5 to one that does not,
+    and one rupture of this tip's own deep inside the other's way (its depth inside over edge: 8 nats at the
+    centre of a corridor of 1 Å) outweighs all of that, so that a tip unlike the other (turned, mirrored) is not
+    held to the other's way by each of its held positions until that evidence fades. It costs some of a similar
+    tip's head start (README, eleventh session: 3 and 8 tried; chosen on tuning tips)."""
     predictive_corridors: int = 64
     """Below `radial_from` the plan weighs each position by the chance that the bond holds there averaged over this
     many corridors drawn from the belief (its posterior predictive, `_predictive_hold`), not by the one drawn
@@ -118,6 +132,10 @@ class PlannerConfig:
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and 0 < value < 1e3):
                 raise ValueError(f"{name} must be a positive number below 1000, found {value}")
+        for name in ("success_pull", "inherited_floor"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and 0 <= value < 1e3):
+                raise ValueError(f"{name} must be a number from 0 to below 1000, found {value}")
         for name in ("radius_jump", "memory", "inherited_weight", "model_trust", "held_trust", "rupture_trust"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and 0 < value <= 1):
@@ -135,6 +153,10 @@ either way,"""
 RATE_STEPS = 12
 """and turn rates of turn_rate_spread / 5, this many either way."""
 DIRECTION_CANDIDATES = (2 * ANGLE_STEPS + 1) ** 2 * (2 * RATE_STEPS + 1)
+SUCCESS_ROWS = 2
+"""A run's successful evidence rows (its heaviest) that draw the search above radial_from to them,"""
+SUCCESS_LAYER_STRIDE = 3
+"""compared with the candidates at every this many layers up there."""
 SEARCH_CHUNK = 8
 """Runs whose candidate directions are traced together (8 MB a run at the default settings)."""
 SEARCH_ROWS = 16
@@ -209,7 +231,11 @@ def bytes_per_run(variant: str, max_episodes: int, options: Mapping[str, Any] | 
     # SEARCH_ROWS evidence rows at a time (agent/corridor_planner.py, _DirectionGrid); counted for every run, though
     # the search holds SEARCH_CHUNK runs at a time.
     upper = max(LAYERS - config.radial_layer, 0)
-    direction = DIRECTION_CANDIDATES * (upper * 2 * 2 * 4 + SEARCH_ROWS * (2 * 2 * 4 + 3 * 4) + 3 * 4) if upper else 0
+    # And, against a successful row, the candidates' distances to it at every SUCCESS_LAYER_STRIDE-th layer (about ten
+    # numbers each while they are worked out).
+    strided = -(-upper // SUCCESS_LAYER_STRIDE)
+    direction = (DIRECTION_CANDIDATES * (upper * 2 * 2 * 4 + SEARCH_ROWS * (2 * 2 * 4 + 3 * 4) + 3 * 4 + strided * 10 * 4)
+                 if upper else 0)
     size = 2 * config.window + 1
     planning = layers * size * size * (4 * 6 + 8 * 2) + 5 * size * size * 8 * 4
     # Below radial_from: the predictive corridors kept between draws, and the distances of PREDICTIVE_LAYERS layers

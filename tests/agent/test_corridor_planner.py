@@ -232,6 +232,98 @@ def test_above_the_bonding_region_a_held_position_does_not_move_the_choice():
     assert not torch.equal(below.corridor, drawn[0])  # held positions below it do
 
 
+def _bent_path(rate, polar=math.radians(47.0), azimuth=math.radians(-135.0)):
+    """Lateral lattice indices (LAYERS + 1, 2) of a path that leaves the bonding point as `_radial_path` does and
+    whose azimuth turns by `rate` radians a layer above layer 50 (5 Å), as a bent tip's does."""
+    z = torch.arange(LAYERS + 1, dtype=torch.float64) * 0.1
+    azimuths = azimuth + rate * (torch.arange(LAYERS + 1, dtype=torch.float64) - 50).clamp(min=0)
+    lateral = z * math.tan(polar)
+    return torch.stack([torch.round(lateral * torch.cos(azimuths) / 0.3),
+                        torch.round(lateral * torch.sin(azimuths) / 0.3)], dim=1).to(torch.int16)
+
+
+def _with_success(agent, lifted, inherited):
+    """Give the (one-run) agent two episodes of evidence: a path held straight through the bonding region only,
+    and `lifted`, held all the way up to the success height; then draw its corridor. `inherited`: the two came
+    from another tip, as a pretrained memory handed to this one (which draws when it is marked inherited)."""
+    agent.trail = torch.stack([_radial_path(LAYERS), lifted]).unsqueeze(0)
+    agent.outcome = torch.zeros(1, 2, LAYERS + 1, dtype=torch.int8)
+    agent.outcome[0, 0, 1:51] = HELD
+    agent.outcome[0, 1, 1:] = HELD
+    agent.recorded = torch.tensor([[0, 1]])
+    agent.episodes = torch.tensor([2])
+    if inherited:
+        agent.mark_inherited()
+    else:
+        agent.train()
+
+
+@pytest.mark.parametrize("rate", [0.005, 0.01, -0.015])
+@pytest.mark.parametrize("inherited", [True, False])
+def test_above_the_bonding_region_the_search_goes_first_the_way_a_recent_path_lifted(rate, inherited):
+    lifted = _bent_path(rate)
+    follows, ignores = small(runs=1, seed=1), small(runs=1, seed=1, success_pull=0.0)
+    for agent in (follows, ignores):
+        _with_success(agent, lifted, inherited)
+    for layer in (80, 110):
+        at = lifted[layer].float() * 0.3
+        # It keeps close to the path that lifted (another tip's too, at inherited_weight), well within the upper
+        # band's opening, even where that path turned away from where the held paths pointed (the prior's
+        # centre) ...
+        assert float((follows.corridor[0, layer, :2] - at).norm()) < 1.2
+    # ... which is where the search goes without the successful path's pull.
+    assert float((ignores.corridor[0, 110, :2] - lifted[110].float() * 0.3).norm()) > 3.0
+
+
+def test_a_rupture_on_the_way_a_path_lifted_moves_the_search_on():
+    lifted = _bent_path(0.01)
+    agent = small(runs=1, seed=1)
+    _with_success(agent, lifted, inherited=True)
+    # This tip ruptures in the upper band on the other tip's way: its own rupture outweighs the old success.
+    first = _probe(agent, 110, held=lifted[:51])
+    assert float((first - lifted[110].float() * 0.3).norm()) < 1.0
+    assert float((agent.corridor[0, 110, :2] - first).norm()) > 1.0
+
+
+def test_above_the_bonding_region_the_search_goes_this_tips_way_not_another_tips():
+    agent = small(runs=1, seed=2, particles=256)
+    theirs, ours = _radial_path(LAYERS), _radial_path(LAYERS, azimuth=math.radians(-45.0))
+    agent.trail = torch.stack([theirs, ours]).unsqueeze(0)
+    agent.outcome = torch.zeros(1, 2, LAYERS + 1, dtype=torch.int8)
+    agent.outcome[0, :, 1:51] = HELD
+    agent.recorded = torch.tensor([[planner_config.INHERITED, 0]])  # another tip's path, and this tip's own
+    agent.episodes = torch.tensor([1])
+    agent.train()
+    # Where this tip's own held path pointed, not a mean with the other tip's (a turned tip's way is not the other's).
+    for layer in (110, LAYERS):
+        assert float((agent.corridor[0, layer, :2] - ours[layer].float() * 0.3).norm()) < 0.5
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_ruptures_of_this_tip_on_another_tips_way_outweigh_all_that_tips_evidence(seed):
+    runs, theirs = 32, _radial_path(LAYERS)
+    ruptured_at = (22, 25, 28)  # this tip ruptured three times where the other tip's path held
+    contained = {}
+    for floor in (0.0, PlannerConfig().inherited_floor):
+        agent = small(runs=runs, seed=seed, inherited_floor=floor)
+        rows = 3 + len(ruptured_at)
+        agent.trail = theirs.expand(runs, rows, LAYERS + 1, 2).clone()
+        agent.outcome = torch.zeros(runs, rows, LAYERS + 1, dtype=torch.int8)
+        agent.outcome[:, :3, 1:51] = HELD  # the other tip's three paths through the bonding region
+        for i, layer in enumerate(ruptured_at):
+            agent.outcome[:, 3 + i, 1:layer] = HELD
+            agent.outcome[:, 3 + i, layer] = RUPTURED
+        agent.recorded = torch.tensor([[planner_config.INHERITED] * 3 + list(range(len(ruptured_at)))]).expand(
+            runs, rows).clone()
+        agent.episodes = torch.full((runs,), len(ruptured_at))
+        agent.train()
+        distance = (agent.corridor[:, 40, :2] - theirs[40].float() * 0.3).norm(dim=1)
+        contained[floor] = int((distance < agent.corridor[:, 40, 2]).sum())
+    # Above the ruptures most drawn corridors leave the other tip's way; without the floor nearly all keep to it,
+    # because each of its held positions counted against a corridor that left it.
+    assert contained[PlannerConfig().inherited_floor] < runs / 2 and contained[0.0] > 3 * runs / 4
+
+
 @pytest.mark.parametrize("radial_from", [0.01, 0.1, 13.9])
 def test_a_search_from_any_height_draws_a_corridor_it_can_plan_along(radial_from):
     agent = small(runs=2, radial_from=radial_from)
@@ -274,6 +366,8 @@ def test_settings_outside_their_ranges_are_refused_naming_them():
         PlannerConfig(particles=1)
     with pytest.raises(ValueError, match="memory must lie in"):
         PlannerConfig(memory=0.0)
+    with pytest.raises(ValueError, match="success_pull must be a number from 0"):
+        PlannerConfig(success_pull=-0.5)
     with pytest.raises(ValueError, match="bounded_target: not a setting of the corridor planner"):
         CorridorPlanner.create("plan", 1, options={"bounded_target": True})
 

@@ -21,6 +21,8 @@ agent_config:
   radial_from: 5.0
   direction_spread: 0.12
   band_radius: 1.8
+  success_pull: 12.0
+  inherited_floor: 5.0
   predictive_corridors: 64
   window: 10
   centre_pull: 0.05
