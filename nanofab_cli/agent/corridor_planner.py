@@ -331,9 +331,8 @@ class CorridorPlanner:
         rupture_layer = (ruptured * layers).amax(dim=-1)  # (runs, rows)
         rows = weight.shape[1]
         # Each run's heaviest successful rows (those that held up to the success height).
-        lifted = (self.outcome[:, :, LAYERS] == HELD) if rows else torch.zeros(self.runs, 0, dtype=torch.bool)
-        k = min(SUCCESS_ROWS, rows)
-        success_weight, success = torch.where(lifted, weight, torch.tensor(0.0)).topk(k, dim=1)
+        lifted = self.outcome[:, :, LAYERS] == HELD
+        success_weight, success = torch.where(lifted, weight, 0.0).topk(min(SUCCESS_ROWS, rows), dim=1)
         chosen = torch.empty(self.runs, LAYERS - top, 2)
         for first in range(0, self.runs, SEARCH_CHUNK):
             part = slice(first, first + SEARCH_CHUNK)

@@ -234,8 +234,8 @@ def bytes_per_run(variant: str, max_episodes: int, options: Mapping[str, Any] | 
     # And, against a successful row, the candidates' distances to it at every SUCCESS_LAYER_STRIDE-th layer (about ten
     # numbers each while they are worked out).
     strided = -(-upper // SUCCESS_LAYER_STRIDE)
-    direction = (DIRECTION_CANDIDATES * (upper * 2 * 2 * 4 + SEARCH_ROWS * (2 * 2 * 4 + 3 * 4) + 3 * 4 + strided * 10 * 4)
-                 if upper else 0)
+    per_candidate = upper * 2 * 2 * 4 + SEARCH_ROWS * (2 * 2 * 4 + 3 * 4) + 3 * 4 + strided * 10 * 4
+    direction = DIRECTION_CANDIDATES * per_candidate if upper else 0
     size = 2 * config.window + 1
     planning = layers * size * size * (4 * 6 + 8 * 2) + 5 * size * size * 8 * 4
     # Below radial_from: the predictive corridors kept between draws, and the distances of PREDICTIVE_LAYERS layers
