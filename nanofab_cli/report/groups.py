@@ -7,7 +7,7 @@ after that is shared: `report_statistics` gives the numbers for the tables, the 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Sequence
 
 import numpy as np
 
@@ -75,6 +75,30 @@ class ValueSnapshot:
     rupture: tuple[float, float, float] | None
 
 
+BUILTIN_DIRECTION_XY = (-2**-0.5, -2**-0.5)
+"""The lateral direction the built-in trajectory heads in (its vertical plane is x = y)."""
+PLANE_MIN_LATERAL_ANGSTROM = 0.3
+"""A trajectory that never got this far (one lateral lattice step) from the z axis names no plane."""
+
+
+def trajectories_plane(trajectories: Sequence[np.ndarray | None]) -> tuple[float, float]:
+    """The lateral unit vector of the vertical plane through the z axis that the trajectories ((N, 3) Å each; None:
+    not kept) lie nearest to, for the figures drawn on it: the principal direction of all their points' lateral
+    positions (least squares through the axis), pointing the way most of them went. A turned or mirrored tip's paths
+    do not lie in the built-in one's plane. The built-in direction where no point got PLANE_MIN_LATERAL_ANGSTROM from
+    the z axis."""
+    kept = [np.asarray(t, dtype=float).reshape(-1, 3)[:, :2] for t in trajectories if t is not None and len(t)]
+    lateral = np.concatenate(kept) if kept else np.zeros((0, 2))
+    lateral = lateral[np.hypot(lateral[:, 0], lateral[:, 1]) >= PLANE_MIN_LATERAL_ANGSTROM]
+    if not len(lateral):
+        return BUILTIN_DIRECTION_XY
+    _, vectors = np.linalg.eigh(lateral.T @ lateral)
+    u = vectors[:, -1]
+    if (lateral @ u).sum() < 0:
+        u = -u
+    return float(u[0]), float(u[1])
+
+
 @dataclass(frozen=True)
 class ShowcaseSnapshots:
     """Snapshots of the agent of one experiment (for the Q-agent, its value function), and the vertical
@@ -83,8 +107,9 @@ class ShowcaseSnapshots:
     group: str
     experiment: str
     snapshots: tuple[ValueSnapshot, ...]
-    direction_xy: tuple[float, float] = (-2**-0.5, -2**-0.5)
-    """Unit vector of the plane's lateral coordinate D (the built-in trajectory heads along (-1, -1)/sqrt 2)."""
+    direction_xy: tuple[float, float] = BUILTIN_DIRECTION_XY
+    """Unit vector of the plane's lateral coordinate D: `trajectories_plane` of the experiment's trajectories
+    (the built-in trajectory heads along (-1, -1)/sqrt 2)."""
     kind: str = kinds.DEFAULT_KIND
     """The agent's kind (agent/kinds.py), whose figure draws the snapshots (report/build.py)."""
 

@@ -30,7 +30,7 @@ def _plane_name(direction_xy: tuple[float, float]) -> str:
         return "x = y"
     if math.isclose(ux, -uy, abs_tol=1e-9):
         return "x = -y"
-    return f"through the z axis along ({ux:.2f}, {uy:.2f})"
+    return f"along ({ux:.2f}, {uy:.2f})"
 
 
 def _direction_label(direction_xy: tuple[float, float]) -> str:
@@ -88,8 +88,9 @@ def value_figure(plane: ValuePlane) -> Figure:
     handles = [Line2D([], [], color="black", linewidth=1.3, label="trajectory of that episode"),
                Line2D([], [], color="black", marker="x", linestyle="", markersize=8, markeredgewidth=2, label="rupture")]
     fig.legend(handles=handles, loc="outside lower center", ncol=2, frameon=False, fontsize=9)
-    fig.suptitle(f"{plane.title} on the plane {_plane_name(plane.direction_xy)} after the episode shown\n"
-                 f"({plane.group}, {plane.experiment}; {plane.reference})", fontsize=11)
+    fig.suptitle(f"{plane.title} after the episode shown\n"
+                 f"(on the plane {_plane_name(plane.direction_xy)}; {plane.group}, {plane.experiment}; {plane.reference})",
+                 fontsize=11)
     return fig
 
 

@@ -16,6 +16,7 @@ import numpy as np
 from nanofab_cli.agent import kinds
 from nanofab_cli.report.groups import (
     Episode, Experiment, Group, ReportError, ReportStatistics, ShowcaseSnapshots, ValueSnapshot, report_statistics,
+    trajectories_plane,
 )
 from nanofab_cli.benchmark.results import ResultsError, read_results
 from nanofab_cli.report.classes import tip_class_table
@@ -156,4 +157,8 @@ def _showcase(variant: dict[str, Any]) -> ShowcaseSnapshots | None:
         rupture = ruptures.get(k)
         items.append(ValueSnapshot(k, tuple(float(p) for p in snap["params"]), trajectory,
                                    None if rupture is None else tuple(float(c) for c in rupture)))
-    return ShowcaseSnapshots(variant["variant"], f"run {run_id}", tuple(items), kind=kind)
+    # The plane of all the run's kept paths: the early episodes' are short and lean any way, its success's does not.
+    paths = [t for t in trajectories if t] + ([record["success_trajectory"]] if record and record.get("success_trajectory")
+                                              else [])
+    plane = trajectories_plane([np.asarray(t, dtype=float).reshape(-1, 3) for t in paths])
+    return ShowcaseSnapshots(variant["variant"], f"run {run_id}", tuple(items), direction_xy=plane, kind=kind)

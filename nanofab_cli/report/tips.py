@@ -17,6 +17,7 @@ from nanofab_cli.agent import kinds
 from nanofab_cli.deposit import experiment_state
 from nanofab_cli.report.groups import (
     Episode, Experiment, Group, ReportError, ReportStatistics, ShowcaseSnapshots, ValueSnapshot, report_statistics,
+    trajectories_plane,
 )
 from nanofab_cli.profile_schema import SNAPSHOT_FIELD
 from nanofab_cli.store import ProfileError, TipStore
@@ -64,7 +65,11 @@ def tip_showcase(tip: str, experiments: list[dict[str, Any]], episodes: list[dic
                 int(r["episode"]), tuple(float(v) for v in r[SNAPSHOT_FIELD]),
                 None if trajectory is None else np.asarray(trajectory, dtype=float).reshape(-1, 3),
                 None if rupture is None else tuple(float(c) for c in rupture)))
-        return ShowcaseSnapshots(tip, f"{tip}/{experiment['number']}", tuple(snapshots), kind=kind)
+        # The plane of all the experiment's kept paths, not only the snapshots' (the early ones are short).
+        paths = [np.asarray(r["trajectory"], dtype=float).reshape(-1, 3) for r in episodes
+                 if r["experiment"] == experiment["number"] and r.get("trajectory")]
+        return ShowcaseSnapshots(tip, f"{tip}/{experiment['number']}", tuple(snapshots),
+                                 direction_xy=trajectories_plane(paths), kind=kind)
     return None
 
 

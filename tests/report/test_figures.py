@@ -207,3 +207,33 @@ def test_value_figure_shows_v_trajectory_and_rupture_per_snapshot(showcase, tmp_
     assert "x = y" in fig.get_suptitle()
     path = figures.save(fig, tmp_path / "value.png")
     assert _png_size(path) == (round((3.6 * 2 + 1.0) * 150), round((3.0 + 0.8) * 150))
+
+
+# -- the vertical plane of the agent's figures ----------------------------------------------------------------
+
+
+def _heading(degrees):
+    return np.cos(np.radians(degrees)), np.sin(np.radians(degrees))
+
+
+@pytest.mark.parametrize("degrees", [-135.0, 0.0, 37.0, 120.0, 181.0])
+def test_the_plane_is_the_one_the_paths_lie_in_and_points_the_way_they_went(degrees):
+    from nanofab_cli.report.groups import trajectories_plane
+
+    u = _heading(degrees)
+    paths = [_trajectory(u, 140), _trajectory(u, 40)]
+    assert trajectories_plane(paths) == pytest.approx(u, abs=1e-3)  # the path is rounded to 0.1 mÅ
+    # A path that zigzags across its plane lies in it still (least squares through the z axis).
+    zigzag = _trajectory(u, 140).copy()
+    zigzag[1::2, :2] += 0.3 * np.array([-u[1], u[0]])
+    assert np.dot(trajectories_plane([zigzag]), u) > 0.999
+
+
+def test_a_short_early_path_astray_moves_the_plane_little_and_no_path_off_the_axis_names_the_builtin_plane():
+    from nanofab_cli.report.groups import BUILTIN_DIRECTION_XY, trajectories_plane
+
+    lifted, astray = _trajectory(_heading(30.0), 140), _trajectory(_heading(100.0), 25)
+    assert np.degrees(np.arccos(np.dot(trajectories_plane([astray, lifted]), _heading(30.0)))) < 5
+    up = np.column_stack([np.zeros(20), np.zeros(20), 0.1 * np.arange(20)])
+    for paths in ([], [None], [up], [up[:1]]):
+        assert trajectories_plane(paths) == BUILTIN_DIRECTION_XY

@@ -233,3 +233,21 @@ def test_a_kind_without_a_figure_gives_a_note_and_the_other_figures(tmp_path, ca
 def test_a_kind_that_is_not_a_name_is_refused_in_one_line(tmp_path, capsys):
     results = _results_with_kind(tmp_path, "both", agent_kind=["q-network"])
     _one_error_line(*run_in_process(capsys, "report", str(results)), "agent_kind must be the name of a kind")
+
+
+# -- the plane of the agent's figure is the one its run's paths lay in --------------------------------------
+
+
+@pytest.mark.parametrize("direction", [(1, -1), (-1, 0), (0, 1)])
+def test_the_agents_figure_is_drawn_on_the_plane_its_run_lifted_in(direction):
+    """A turned or mirrored tip's paths do not lie in the built-in plane x = y: the figure's plane follows them."""
+    from nanofab_cli.report.sources import simulate_groups
+
+    runs = [run_record(0, [12, 25], 3, direction), run_record(1, [20], 2, (-1, -1))]
+    document = {"settings": {"max_episodes": 6}, "variants": [variant("both", runs, snapshot_episodes=(1, 2))]}
+    _, showcase = simulate_groups(document)
+    expected = np.asarray(direction, dtype=float) / np.hypot(*direction)
+    # The run's two ruptures went along (1, 0) and (0, -1), 12 and 25 steps; its success 140 steps its own way.
+    assert np.degrees(np.arccos(np.clip(np.dot(showcase.direction_xy, expected), -1, 1))) < 8
+    # Run 1's success along (-1, -1) is not the showcase's run and does not count.
+    assert np.dot(showcase.direction_xy, (-2**-0.5, -2**-0.5)) < 0.98

@@ -74,3 +74,25 @@ def test_an_unreadable_episode_record_is_a_report_error(tmp_path):
 
     with pytest.raises(ReportError, match="tip D: an episode record"):
         from_tips(["D"], tmp_path)
+
+
+def test_a_tips_agent_figure_is_drawn_on_the_plane_of_all_its_experiments_paths():
+    """The snapshot of episode 1 is of a short path astray; the experiment's success went its own way, which a
+    turned molecule's does: the plane is the one of all the experiment's kept paths."""
+    import math
+
+    import pytest
+
+    from nanofab_cli.profile_schema import SNAPSHOT_FIELD
+    from nanofab_cli.report.tips import tip_showcase
+
+    def along(degrees, steps):
+        c, s = math.cos(math.radians(degrees)), math.sin(math.radians(degrees))
+        return [[0.03 * i * c, 0.03 * i * s, 0.1 * i] for i in range(steps + 1)]
+
+    records = episodes_of(1, ["rupture", "success"])
+    records[0].update(trajectory=along(150.0, 20), **{SNAPSHOT_FIELD: [0.5] * 8})
+    records[1]["trajectory"] = along(60.0, 140)
+    showcase = tip_showcase("D", [experiment(1, "success", 2, {"vacancy": True, "tip_changed": False})], records)
+    assert [s.episode for s in showcase.snapshots] == [1]
+    assert showcase.direction_xy == pytest.approx((0.5, 3**0.5 / 2), abs=0.03)
