@@ -4,7 +4,8 @@ of a trajectory, as the planner believed it before the next episode (its snapsho
 A snapshot is the planner's belief as its plan weighs it (agent/corridor_planner.py, `snapshot`; the layout is
 planner_config.SNAPSHOT_CORRIDOR): the drawn corridor, centre x, y and radius (Å) at each lattice layer, and
 the predictive corridors of the layers below radial_from, whose mean the plan takes there. Here the chance is
-the planner's own, with its default settings (the showcase keeps no configuration): model_trust times a
+the planner's own, with the settings the run was made with (`belief_settings` of the showcase's; defaults for
+those not given): model_trust times a
 logistic of how far inside a corridor a position lies, in units of the soft edge, the distance measured across
 the corridor's tilted axis as the planner measures it; in the predictive corridors' layers the mean of that
 over them, above them the drawn corridor's. A snapshot taken before snapshots kept the predictive corridors
@@ -14,31 +15,45 @@ recent rupture avoided, a recent held position trusted) are not drawn: this is t
 
 from __future__ import annotations
 
-from typing import Sequence
+from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from nanofab_cli.agent.planner_config import LAYERS, SNAPSHOT_CORRIDOR, PlannerConfig, predictive_shape
+from drivers.task import Z_STEP_ANGSTROM
+from nanofab_cli.agent.planner_config import LAYERS, SNAPSHOT_CORRIDOR, PlannerConfig, config_with, predictive_shape
 from nanofab_cli.report.groups import ReportError, ShowcaseSnapshots
 from nanofab_cli.report.value import ValuePlane, snapshot_plane
 
-Z_STEP_ANGSTROM = 0.1
+FIGURE_SETTINGS = ("edge", "model_trust")
+"""The planner's settings that the chance drawn here depends on (the snapshot holds the corridors themselves)."""
 
 
-def hold_probabilities(snapshots: Sequence[Sequence[float]], positions: np.ndarray) -> np.ndarray:
-    """(snapshots, N): the chance the bond holds at (N, 3) positions (Å) in the belief of each snapshot."""
+def belief_settings(settings: Mapping[str, Any] | None) -> PlannerConfig:
+    """The planner's settings for the figure: those of FIGURE_SETTINGS that `settings` (a run's agent options, or a
+    tip's saved settings) gives, the defaults for the others; a ReportError names a value the planner refuses."""
+    chosen = {name: value for name, value in dict(settings or {}).items() if name in FIGURE_SETTINGS}
+    try:
+        return config_with(chosen)
+    except (TypeError, ValueError) as exc:
+        raise ReportError(f"the corridor planner's settings of the showcase: {exc}") from None
+
+
+def hold_probabilities(snapshots: Sequence[Sequence[float]], positions: np.ndarray,
+                       config: PlannerConfig | None = None) -> np.ndarray:
+    """(snapshots, N): the chance the bond holds at (N, 3) positions (Å) in the belief of each snapshot, with the
+    planner's settings `config` (None: its defaults)."""
     positions = np.asarray(positions, dtype=float).reshape(-1, 3)
-    return np.stack([_hold_probability(np.asarray(values, dtype=float), positions) for values in snapshots])
+    config = PlannerConfig() if config is None else config
+    return np.stack([_hold_probability(np.asarray(values, dtype=float), positions, config) for values in snapshots])
 
 
-def _hold_probability(values: np.ndarray, positions: np.ndarray) -> np.ndarray:
+def _hold_probability(values: np.ndarray, positions: np.ndarray, config: PlannerConfig) -> np.ndarray:
     if values.ndim != 1:
         raise ReportError(f"a corridor snapshot of shape {values.shape}, expected one row of numbers")
     try:
         count, lower = predictive_shape(values)
     except ValueError as exc:
         raise ReportError(f"corridor snapshot: {exc}") from None
-    config = PlannerConfig()
     layer = np.clip(np.rint(positions[:, 2] / Z_STEP_ANGSTROM).astype(int), 0, LAYERS)  # above: the top layer's
     below = layer < lower  # the predictive corridors' layers (none without them)
     hold = np.empty(len(positions))
@@ -69,5 +84,10 @@ def _corridors_hold(corridors: np.ndarray, layer: np.ndarray, positions: np.ndar
 
 
 def hold_plane(showcase: ShowcaseSnapshots) -> ValuePlane:
-    return snapshot_plane(showcase, hold_probabilities, quantity="chance the bond holds",
+    config = belief_settings(dict(showcase.settings))
+
+    def evaluate(snapshots: Sequence[Sequence[float]], positions: np.ndarray) -> np.ndarray:
+        return hold_probabilities(snapshots, positions, config)
+
+    return snapshot_plane(showcase, evaluate, quantity="chance the bond holds",
                           title="What the corridor planner believes", reference="cf. the Q-agent's V, Fig. 2C")

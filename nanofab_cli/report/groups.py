@@ -112,6 +112,9 @@ class ShowcaseSnapshots:
     (the built-in trajectory heads along (-1, -1)/sqrt 2)."""
     kind: str = kinds.DEFAULT_KIND
     """The agent's kind (agent/kinds.py), whose figure draws the snapshots (report/build.py)."""
+    settings: tuple[tuple[str, Any], ...] = ()
+    """The agent's settings the run was made with, as far as the source records them (a results file's agent
+    options, a tip's saved settings), by name; its kind's figure takes those it depends on."""
 
 
 @dataclass

@@ -95,7 +95,8 @@ def simulate_groups(document: dict[str, Any]) -> tuple[list[Group], ShowcaseSnap
         raise ReportError("the results file holds no variants")
     limit = (document.get("settings") or {}).get("max_episodes")
     groups = [Group(v["variant"], tuple(_experiment(run) for run in v["runs"]), limit) for v in variants]
-    showcase = next((s for s in (_showcase(v) for v in variants) if s is not None), None)
+    options = (document.get("settings") or {}).get("agent_options") or {}
+    showcase = next((s for s in (_showcase(v, options) for v in variants) if s is not None), None)
     return groups, showcase
 
 
@@ -140,7 +141,8 @@ def variant_kind(variant: dict[str, Any]) -> str:
     return kind
 
 
-def _showcase(variant: dict[str, Any]) -> ShowcaseSnapshots | None:
+def _showcase(variant: dict[str, Any], options: dict[str, Any]) -> ShowcaseSnapshots | None:
+    """The variant's showcase run and its snapshots, with the campaign's agent options (`simulate --agent-option`)."""
     show = variant.get("showcase") or {}
     snapshots = show.get("snapshots") or []
     if not snapshots:
@@ -161,4 +163,5 @@ def _showcase(variant: dict[str, Any]) -> ShowcaseSnapshots | None:
     paths = [t for t in trajectories if t] + ([record["success_trajectory"]] if record and record.get("success_trajectory")
                                               else [])
     plane = trajectories_plane([np.asarray(t, dtype=float).reshape(-1, 3) for t in paths])
-    return ShowcaseSnapshots(variant["variant"], f"run {run_id}", tuple(items), direction_xy=plane, kind=kind)
+    return ShowcaseSnapshots(variant["variant"], f"run {run_id}", tuple(items), direction_xy=plane, kind=kind,
+                             settings=tuple(sorted(options.items())))

@@ -49,8 +49,9 @@ def tip_group(tip: str, experiments: list[dict[str, Any]], episodes: list[dict[s
 
 
 def tip_showcase(tip: str, experiments: list[dict[str, Any]], episodes: list[dict[str, Any]],
-                 kind: str = kinds.DEFAULT_KIND) -> ShowcaseSnapshots | None:
-    """The snapshots of the agent (of kind `kind`) in the tip's latest counted experiment that has them."""
+                 kind: str = kinds.DEFAULT_KIND, settings: Any = None) -> ShowcaseSnapshots | None:
+    """The snapshots of the agent (of kind `kind`, with its saved `settings` by name, if a mapping) in the tip's
+    latest counted experiment that has them."""
     for experiment in reversed(experiments):
         if experiment_state(experiment) not in COUNTED_STATES:
             continue
@@ -69,7 +70,8 @@ def tip_showcase(tip: str, experiments: list[dict[str, Any]], episodes: list[dic
         paths = [np.asarray(r["trajectory"], dtype=float).reshape(-1, 3) for r in episodes
                  if r["experiment"] == experiment["number"] and r.get("trajectory")]
         return ShowcaseSnapshots(tip, f"{tip}/{experiment['number']}", tuple(snapshots),
-                                 direction_xy=trajectories_plane(paths), kind=kind)
+                                 direction_xy=trajectories_plane(paths), kind=kind,
+                                 settings=tuple(sorted(settings.items())) if isinstance(settings, dict) else ())
     return None
 
 
@@ -90,7 +92,8 @@ def from_tips(tips: Sequence[str], profiles_root: Path) -> ReportStatistics:
             raise ReportError(f"tip {tip}: an episode record the report cannot read ({exc.__class__.__name__}: {exc})") from None
         if not group.experiments:
             raise ReportError(f"tip {tip} has no finished experiment to report")
-        showcase = showcase or tip_showcase(tip, memory.experiments, memory.episodes, memory.agent_kind)
+        showcase = showcase or tip_showcase(tip, memory.experiments, memory.episodes, memory.agent_kind,
+                                            memory.agent_state.get("config"))
         groups.append(group)
         states[tip] = dict(counts)
     return report_statistics(groups, f"tips {', '.join(tips)}", showcase, {"confirmation_states": states},

@@ -107,3 +107,46 @@ def test_the_figure_draws_the_plans_own_belief_below_radial_from():
     drawn = hold_probabilities([agent.snapshot(0)], positions)[0]
     assert np.allclose(drawn, plan.reshape(-1).numpy(), atol=2e-3)
     assert drawn.max() > 0.5 and drawn.min() < 0.5  # the window holds both sides of the belief's edge
+
+
+def test_the_chance_is_drawn_with_the_settings_the_run_was_made_with():
+    """A run made with another soft edge or trust believed other chances: the figure takes the run's, not the
+    defaults; the planner's other settings (and another kind's) change nothing here."""
+    from nanofab_cli.report.belief import belief_settings
+
+    straight = corridor(lambda k: (0.0, 0.0))
+    positions = np.array([[0.0, 0.0, 5.0], [0.9, 0.0, 5.0], [1.2, 0.0, 5.0]])
+    default = hold_probabilities(straight[None], positions)[0]
+    assert belief_settings({"particles": 64, "T_act": 0.004}) == PlannerConfig()
+    soft = hold_probabilities(straight[None], positions, belief_settings({"edge": 0.4, "model_trust": 0.9}))[0]
+    assert soft[0] == pytest.approx(0.9 / (1 + np.exp(-1.0 / 0.4)), abs=1e-6)  # the centre, 1 Å inside
+    assert soft[2] > default[2] + 0.1  # outside the corridor a softer edge believes the bond more likely to hold
+    assert soft[2] == pytest.approx(0.9 / (1 + np.exp(0.2 / 0.4)), abs=1e-6)
+
+
+@pytest.mark.parametrize("settings, words", [({"edge": -1.0}, "edge must be a positive number"),
+                                             ({"model_trust": "high"}, "model_trust must lie in")])
+def test_a_setting_the_planner_refuses_is_a_report_error(settings, words):
+    from nanofab_cli.report.belief import belief_settings
+
+    with pytest.raises(ReportError, match=words):
+        belief_settings(settings)
+
+
+def test_a_results_files_agent_options_reach_the_planners_figure():
+    from nanofab_cli.report.belief import hold_plane
+    from nanofab_cli.report.sources import simulate_groups
+
+    straight = corridor(lambda k: (-0.05 * k / 2**0.5, -0.05 * k / 2**0.5), radius=1.5)
+    path = [[-0.035 * k, -0.035 * k, 0.1 * k] for k in range(141)]
+    run = {"run": 0, "n": 1, "episode_lengths": [140], "ruptures": [], "rupture_episodes": [], "success_trajectory": path}
+    planes = []
+    for options in (None, {"model_trust": 0.8}):
+        document = {"settings": {"max_episodes": 3, "agent_options": options},
+                    "variants": [{"variant": "plan", "agent_kind": "corridor-planner", "runs": [run],
+                                  "showcase": {"run": 0, "trajectories": [path],
+                                               "snapshots": [{"episode": 1, "params": list(straight)}]}}]}
+        _, showcase = simulate_groups(document)
+        planes.append(hold_plane(showcase).values)
+    assert planes[0].max() == pytest.approx(PlannerConfig().model_trust, abs=1e-3)
+    assert planes[1].max() == pytest.approx(0.8, abs=1e-3)
