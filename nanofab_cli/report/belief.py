@@ -35,7 +35,7 @@ def belief_settings(settings: Mapping[str, Any] | None) -> PlannerConfig:
     try:
         return config_with(chosen)
     except (TypeError, ValueError) as exc:
-        raise ReportError(f"the corridor planner's settings of the showcase: {exc}") from None
+        raise ReportError(f"the corridor planner's settings: {exc}") from None
 
 
 def hold_probabilities(snapshots: Sequence[Sequence[float]], positions: np.ndarray,

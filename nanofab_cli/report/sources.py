@@ -148,6 +148,13 @@ def _showcase(variant: dict[str, Any], options: dict[str, Any]) -> ShowcaseSnaps
     if not snapshots:
         return None
     kind = variant_kind(variant)
+    if kind == kinds.CORRIDOR_PLANNER.name:  # its figure takes some of them: refused here, where the file is named
+        from nanofab_cli.report.belief import belief_settings
+
+        try:
+            belief_settings(options)
+        except ReportError as exc:
+            raise ReportError(f"settings.agent_options: {exc}") from None
     run_id = show.get("run", 0)
     record = next((r for r in variant["runs"] if r["run"] == run_id), None)
     ruptures = {} if record is None else dict(zip(record["rupture_episodes"], record["ruptures"]))

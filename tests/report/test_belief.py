@@ -150,3 +150,6 @@ def test_a_results_files_agent_options_reach_the_planners_figure():
         planes.append(hold_plane(showcase).values)
     assert planes[0].max() == pytest.approx(PlannerConfig().model_trust, abs=1e-3)
     assert planes[1].max() == pytest.approx(0.8, abs=1e-3)
+    document["settings"]["agent_options"] = {"edge": -3}
+    with pytest.raises(ReportError, match="settings.agent_options: the corridor planner's settings: edge must be"):
+        simulate_groups(document)  # where the file is read, before any figure
