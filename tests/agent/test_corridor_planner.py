@@ -15,6 +15,8 @@ from nanofab_cli.benchmark.runner import run_episode, simulate_variant
 from nanofab_cli.field_checks import SchemaError
 
 SMALL = {"particles": 64}
+RADIAL = PlannerConfig().radial_layer
+"""The layer of radial_from (50, at 5 Å): the bonding region is below it, the search above."""
 
 
 def small(runs=2, seed=0, **options):
@@ -156,7 +158,7 @@ def test_above_the_bonding_region_a_drawn_corridor_keeps_its_direction_from_the_
     radial = small(runs=1, **calm)
     by_heading = small(runs=1, radial_from=20.0, **calm)  # never: heading and speed wander all the way up
     for agent in (radial, by_heading):
-        _with_path(agent, _radial_path(50), held_to=50)
+        _with_path(agent, _radial_path(RADIAL), held_to=RADIAL)
         agent.train()
     # Once it has left the drawn centre at radial_from for the direction the held path pointed (47°, -135°), it
     # keeps that direction.
@@ -164,7 +166,7 @@ def test_above_the_bonding_region_a_drawn_corridor_keeps_its_direction_from_the_
         polar, azimuth = _direction(radial.corridor[0], layer)
         assert abs(polar - math.radians(47.0)) < 0.03 and abs(azimuth - math.radians(-135.0)) < 0.03
     # The heading-and-speed corridor's lateral speed wanders, so its polar angle does not stay put.
-    polar_changes = [abs(_direction(by_heading.corridor[0], layer)[0] - _direction(by_heading.corridor[0], 51)[0])
+    polar_changes = [abs(_direction(by_heading.corridor[0], layer)[0] - _direction(by_heading.corridor[0], RADIAL + 1)[0])
                      for layer in (80, 110, LAYERS)]
     assert max(polar_changes) > 0.02
 
@@ -193,7 +195,7 @@ def test_above_the_bonding_region_the_first_choice_goes_on_the_way_the_held_path
     for azimuth in (-135.0, 20.0, 100.0):
         agent = small(runs=1, seed=2, particles=256)
         path = _radial_path(LAYERS, azimuth=math.radians(azimuth))
-        _with_path(agent, path, held_to=50)
+        _with_path(agent, path, held_to=RADIAL)
         agent.train()
         for layer in (120, LAYERS):
             assert float((agent.corridor[0, layer, :2] - path[layer].float() * 0.3).norm()) < 0.5
@@ -201,11 +203,11 @@ def test_above_the_bonding_region_the_first_choice_goes_on_the_way_the_held_path
 
 def test_above_the_bonding_region_each_rupture_moves_the_choice_to_a_direction_not_yet_tried():
     agent = small(runs=1, seed=1)
-    _with_path(agent, _radial_path(LAYERS), held_to=50)
+    _with_path(agent, _radial_path(LAYERS), held_to=RADIAL)
     agent.train()
     # Each probe keeps to the held path through the bonding region, so that where the held paths pointed (the
     # search's prior) stays put and only the ruptures above it move the choice.
-    probes = [_probe(agent, 120, held=_radial_path(LAYERS)[:51]) for _ in range(8)]
+    probes = [_probe(agent, 120, held=_radial_path(LAYERS)[:RADIAL + 1]) for _ in range(8)]
     for i, later in enumerate(probes):
         for earlier in probes[:i]:
             # Each new choice passes the layer of the ruptures away from every earlier one (the directions within
@@ -236,7 +238,7 @@ def _bent_path(rate, polar=math.radians(47.0), azimuth=math.radians(-135.0)):
     """Lateral lattice indices (LAYERS + 1, 2) of a path that leaves the bonding point as `_radial_path` does and
     whose azimuth turns by `rate` radians a layer above layer 50 (5 Å), as a bent tip's does."""
     z = torch.arange(LAYERS + 1, dtype=torch.float64) * 0.1
-    azimuths = azimuth + rate * (torch.arange(LAYERS + 1, dtype=torch.float64) - 50).clamp(min=0)
+    azimuths = azimuth + rate * (torch.arange(LAYERS + 1, dtype=torch.float64) - RADIAL).clamp(min=0)
     lateral = z * math.tan(polar)
     return torch.stack([torch.round(lateral * torch.cos(azimuths) / 0.3),
                         torch.round(lateral * torch.sin(azimuths) / 0.3)], dim=1).to(torch.int16)
@@ -248,7 +250,7 @@ def _with_success(agent, lifted, inherited):
     from another tip, as a pretrained memory handed to this one (which draws when it is marked inherited)."""
     agent.trail = torch.stack([_radial_path(LAYERS), lifted]).unsqueeze(0)
     agent.outcome = torch.zeros(1, 2, LAYERS + 1, dtype=torch.int8)
-    agent.outcome[0, 0, 1:51] = HELD
+    agent.outcome[0, 0, 1:RADIAL + 1] = HELD
     agent.outcome[0, 1, 1:] = HELD
     agent.recorded = torch.tensor([[0, 1]])
     agent.episodes = torch.tensor([2])
@@ -280,7 +282,7 @@ def test_a_rupture_on_the_way_a_path_lifted_moves_the_search_on():
     agent = small(runs=1, seed=1)
     _with_success(agent, lifted, inherited=True)
     # This tip ruptures in the upper band on the other tip's way: its own rupture outweighs the old success.
-    first = _probe(agent, 110, held=lifted[:51])
+    first = _probe(agent, 110, held=lifted[:RADIAL + 1])
     assert float((first - lifted[110].float() * 0.3).norm()) < 1.0
     assert float((agent.corridor[0, 110, :2] - first).norm()) > 1.0
 
@@ -290,7 +292,7 @@ def test_above_the_bonding_region_the_search_goes_this_tips_way_not_another_tips
     theirs, ours = _radial_path(LAYERS), _radial_path(LAYERS, azimuth=math.radians(-45.0))
     agent.trail = torch.stack([theirs, ours]).unsqueeze(0)
     agent.outcome = torch.zeros(1, 2, LAYERS + 1, dtype=torch.int8)
-    agent.outcome[0, :, 1:51] = HELD
+    agent.outcome[0, :, 1:RADIAL + 1] = HELD
     agent.recorded = torch.tensor([[planner_config.INHERITED, 0]])  # another tip's path, and this tip's own
     agent.episodes = torch.tensor([1])
     agent.train()
@@ -309,7 +311,7 @@ def test_ruptures_of_this_tip_on_another_tips_way_outweigh_all_that_tips_evidenc
         rows = 3 + len(ruptured_at)
         agent.trail = theirs.expand(runs, rows, LAYERS + 1, 2).clone()
         agent.outcome = torch.zeros(runs, rows, LAYERS + 1, dtype=torch.int8)
-        agent.outcome[:, :3, 1:51] = HELD  # the other tip's three paths through the bonding region
+        agent.outcome[:, :3, 1:RADIAL + 1] = HELD  # the other tip's three paths through the bonding region
         for i, layer in enumerate(ruptured_at):
             agent.outcome[:, 3 + i, 1:layer] = HELD
             agent.outcome[:, 3 + i, layer] = RUPTURED
