@@ -55,6 +55,13 @@ class AgentConfig:
     gave 77 successes and a median n of 21 [17-24], against 76 and 26 [21-31]; seed 1 gave 80
     successes and a median of 20 [16-23]. False gives the paper's target unchanged."""
 
+    corridor_labels: bool = False
+    """The environment model also labels a sampled successor a rupture where the corridor planner's belief, drawn
+    from the same episodes, gives the bond less than an even chance there (and no episode of this tip has held or
+    lifted there): `believed_breaks`. False: a rupture only at a known rupture position, as the paper's model
+    labels it (Methods, "Exploiting the Cartesian state description"). Not the paper's; only for the variants with
+    an environment model."""
+
     def __post_init__(self) -> None:
         for f in fields(self):
             value, kind = getattr(self, f.name), type(f.default)
@@ -162,6 +169,9 @@ def _check_variant_options(variant: str, options: Mapping[str, Any]) -> AgentCon
     """The variant's configuration with `options`; a ValueError for a setting the variant fixes itself."""
     if variant not in WITH_MODEL and "model_fraction" in options:
         raise ValueError(f"model_fraction: the {variant} variant has no environment model (its model_fraction is 0); "
+                         f"give it to {' or '.join(WITH_MODEL)}")
+    if variant not in WITH_MODEL and options.get("corridor_labels"):
+        raise ValueError(f"corridor_labels: the {variant} variant has no environment model to label; "
                          f"give it to {' or '.join(WITH_MODEL)}")
     if variant not in WITH_AVOIDANCE and "T_train" in options:
         raise ValueError(f"T_train: the {variant} variant has no rupture avoidance (it trains at T_act); "

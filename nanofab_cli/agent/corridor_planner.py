@@ -65,7 +65,8 @@ class CorridorPlanner:
 
     kind = "corridor-planner"
 
-    def __init__(self, config: PlannerConfig, runs: int, seed: int = 0):
+    def __init__(self, config: PlannerConfig, runs: int, seed: int = 0,
+                 evidence: tuple[torch.Tensor, torch.Tensor, torch.Tensor] | None = None):
         self.config = config
         self.generator = torch.Generator().manual_seed(seed)
         self.episodes = torch.zeros(runs, dtype=torch.long)
@@ -74,6 +75,9 @@ class CorridorPlanner:
         self.outcome = torch.zeros(runs, 0, LAYERS + 1, dtype=torch.int8)
         self.recorded = torch.zeros(runs, 0, dtype=torch.long)
         """The episode (of the run's own count) each evidence row belongs to; INHERITED: from another tip, EMPTY: none."""
+        if evidence is not None:  # (trail, outcome, recorded) of episodes seen before (`evidence_of_transitions`)
+            self.trail, self.outcome, self.recorded = evidence
+            self.episodes = (self.recorded.amax(dim=1) + 1).clamp(min=0) if self.recorded.shape[1] else self.episodes
         self._current = torch.full((runs,), -1, dtype=torch.long)
         """The evidence row of each run's episode in progress (-1: none yet)."""
         self.corridor = torch.zeros(runs, LAYERS + 1, 3)
@@ -87,6 +91,40 @@ class CorridorPlanner:
         self._centre: torch.Tensor | None = None
         """(runs, layers + 1, 2) the lateral lattice index of the plan's window centre at each layer (with _policy)."""
         self._draw()
+
+    @classmethod
+    def of_transitions(cls, config: PlannerConfig, transitions: torch.Tensor, size: torch.Tensor, inherited: torch.Tensor,
+                       seed: int = 0) -> "CorridorPlanner":
+        """A planner whose evidence is that of the real transitions another agent recorded (a Q-agent's experience:
+        `evidence_of_transitions`), its corridor drawn from it: what it believes of where the bond holds."""
+        return cls(config, transitions.shape[0], seed=seed, evidence=evidence_of_transitions(transitions, size, inherited))
+
+    @torch.inference_mode()
+    def hold_chance(self, index: torch.Tensor) -> torch.Tensor:
+        """(runs, n) the chance the bond holds at lattice positions (runs, n, 3) in the belief alone, as the plan
+        weighs it before the evidence's overrides: below radial_from the predictive corridors' mean, above it the
+        drawn corridor's (`_log_hold`); a position above the top layer as at the top layer."""
+        cfg = self.config
+        layer = index[..., 2].long().clamp(0, LAYERS)
+        points = index[..., :2].float() * _LATERAL
+        centre, radius = self.corridor[..., :2], self.corridor[..., 2]
+        velocity = _layer_moves(centre)
+        at = layer.unsqueeze(-1).expand(*layer.shape, 2)
+        d = _axis_distance(points - centre.gather(1, at), velocity.gather(1, at))
+        p = torch.sigmoid((radius.gather(1, layer) - d) / cfg.edge)
+        if self.predictive is not None:
+            lower = self.predictive.shape[1]
+            below = layer < lower
+            for run in range(self.runs):  # one run at a time: (n, corridors) distances
+                k = layer[run, below[run]]
+                if not len(k):
+                    continue
+                corridors = self.predictive[run]  # (lower, count, 3)
+                moves = _layer_moves(corridors[None, ..., :2])[0]
+                offset = points[run, below[run]].unsqueeze(1) - corridors[k, :, :2]
+                held = torch.sigmoid((corridors[k, :, 2] - _axis_distance(offset, moves[k])) / cfg.edge)
+                p[run, below[run]] = held.mean(dim=1)
+        return cfg.model_trust * p
 
     @classmethod
     def create(cls, variant: str, runs: int, seed: int = 0,
@@ -600,6 +638,35 @@ class _DirectionGrid:
             centres.append(centre)
             moves.append(move)
         return torch.stack(centres, dim=2), torch.stack(moves, dim=2)
+
+
+def evidence_of_transitions(transitions: torch.Tensor, size: torch.Tensor,
+                            inherited: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """The planner's evidence (trail, outcome, recorded) of real transitions (runs, n, 9) as a Q-agent packs them
+    (replay.COLUMNS: s, a, r, s', terminal, lattice indices), each run's first `size` (runs,) of them: one row per
+    episode (an episode starts where s is at the bonding point's height), the position and outcome of each s' at
+    its layer; the episodes that start among a run's first `inherited` (runs,) transitions came from another tip."""
+    runs, n = transitions.shape[:2]
+    step = torch.arange(n).unsqueeze(0)
+    valid = step < size.unsqueeze(1)
+    successor = transitions[..., 5:8].long()
+    start = valid & (transitions[..., 2] == 0)
+    episode = torch.cumsum(start.long(), dim=1) - 1  # (runs, n); -1 before a run's first start
+    kept = valid & (episode >= 0)
+    count = torch.where(kept, episode + 1, 0).amax(dim=1) if n else torch.zeros(runs, dtype=torch.long)
+    rows = int(count.max()) if runs else 0
+    trail = torch.zeros(runs, rows, LAYERS + 1, 2, dtype=torch.int16)
+    outcome = torch.zeros(runs, rows, LAYERS + 1, dtype=torch.int8)
+    run = torch.arange(runs).unsqueeze(1).expand(runs, n)[kept]
+    row, layer = episode[kept], successor[..., 2].clamp(0, LAYERS)[kept]
+    trail[run, row, layer] = successor[..., :2][kept].to(torch.int16)
+    broke = ((transitions[..., 8] > 0) & (transitions[..., 4] < 0))[kept]
+    outcome[run, row, layer] = torch.where(broke, RUPTURED, HELD).to(torch.int8)
+    theirs = (start & (step < inherited.unsqueeze(1))).sum(dim=1, keepdim=True)  # (runs, 1) inherited episodes
+    j = torch.arange(rows).unsqueeze(0)
+    recorded = torch.where(j < theirs, torch.tensor(INHERITED), j - theirs)
+    recorded = torch.where(j < count.unsqueeze(1), recorded, torch.tensor(EMPTY))
+    return trail, outcome, recorded
 
 
 def _held_direction(position: torch.Tensor, outcome: torch.Tensor, weight: torch.Tensor, first: int) -> torch.Tensor:

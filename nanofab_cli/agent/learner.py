@@ -10,13 +10,15 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict
-from typing import Any, Mapping
+from typing import Any, Callable, Mapping
 
 import torch
 
 from nanofab_cli.agent import dyna, lattice, network
 from nanofab_cli.agent.config import AgentConfig, variant_config
-from nanofab_cli.agent.replay import Batch, Experience, columns, network_units
+from nanofab_cli.agent.corridor_planner import CorridorPlanner
+from nanofab_cli.agent.planner_config import PlannerConfig
+from nanofab_cli.agent.replay import Batch, Experience, KeySet, KnownPositions, columns, network_units
 from nanofab_cli.agent.targets import boltzmann, expected_sarsa_target, return_bounds
 
 
@@ -130,6 +132,7 @@ class Agent:
         steps = cfg.train_steps_after(int(self.episodes.max()))
         n_model, n_replay = cfg.model_per_batch, cfg.replay_per_batch
         known = self.experience.known_positions() if n_model else None
+        breaks = self.believed_breaks(known) if known is not None and cfg.corridor_labels else None
         to_network = network_units(cfg.input_scale_per_angstrom)
         replay = self.experience.sampler(n_replay, self.generator, to_network)
         with _Training(self) as training:
@@ -137,7 +140,7 @@ class Agent:
             while done < steps:
                 chunk = min(cfg.target_update_period, steps - done)
                 if known is not None:
-                    model = dyna.model_batches(known, chunk, n_model, cfg.dyna_max_walk, self.generator)
+                    model = dyna.model_batches(known, chunk, n_model, cfg.dyna_max_walk, self.generator, breaks)
                     model.mul_(to_network)
                 for i in range(chunk):
                     index, real = replay.draw()
@@ -148,6 +151,21 @@ class Agent:
                     )
                 done += chunk
         return steps
+
+    def believed_breaks(self, known: KnownPositions) -> Callable[[torch.Tensor, torch.Tensor], torch.Tensor]:
+        """Where else the environment model labels a successor a rupture (AgentConfig.corridor_labels): where the
+        corridor planner's belief, drawn from this agent's real episodes (its random generator seeded from this
+        agent's), gives the bond less than an even chance, unless an episode of this tip held or lifted there."""
+        seed = int(torch.randint(0, 2**62, (1,), generator=self.generator))
+        e = self.experience
+        belief = CorridorPlanner.of_transitions(PlannerConfig(), e.data, e.size, e.inherited, seed=seed)
+        row = torch.repeat_interleave(torch.arange(self.runs), known.visited_count)
+        seen = KeySet(torch.cat([lattice.with_row(known.visited, row), known.successes.keys]).sort().values)
+
+        def breaks(index: torch.Tensor, keys: torch.Tensor) -> torch.Tensor:
+            return (belief.hold_chance(index) < 0.5) & ~seen.contains(keys)
+
+        return breaks
 
     # -- batch membership and persistence -----------------------------------------------------------
 

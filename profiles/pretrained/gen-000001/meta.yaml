@@ -19,6 +19,7 @@ agent_config:
   priority_epsilon: 0.001
   input_scale_per_angstrom: 3.0
   bounded_target: true
+  corridor_labels: false
 experiments:
 - number: 0
   state: success
