@@ -39,5 +39,12 @@ def bytes_per_run(config: AgentConfig, max_episodes: int) -> int:
 
 
 def estimate(variant: str, max_episodes: int, options: Mapping[str, Any] | None = None) -> int:
-    """The kind's estimate (kinds.AgentKind.memory): a run of `variant` with `options` over max_episodes."""
-    return bytes_per_run(variant_config(variant, options=options), max_episodes)
+    """The kind's estimate (kinds.AgentKind.memory): a run of `variant` with `options` over max_episodes; with
+    corridor_labels, the corridor planner's belief it draws from its episodes besides."""
+    config = variant_config(variant, options=options)
+    belief = 0
+    if config.corridor_labels and config.model_per_batch:
+        from nanofab_cli.agent import planner_config
+
+        belief = planner_config.bytes_per_run(planner_config.VARIANTS[0], max_episodes)
+    return bytes_per_run(config, max_episodes) + belief

@@ -113,3 +113,11 @@ def test_only_a_variant_with_an_environment_model_takes_corridor_labels(variant,
         with pytest.raises(ValueError, match="corridor_labels: the .* variant has no environment model"):
             OPTIONS.parse(variant, {"corridor_labels": "true"})
     assert not Agent.create(variant, 1).config.corridor_labels  # the paper's model is every variant's default
+
+
+def test_a_run_with_corridor_labels_is_planned_with_the_belief_it_draws():
+    from nanofab_cli.agent import planner_config, q_memory
+
+    paper = q_memory.estimate("model-based", 150)
+    labelled = q_memory.estimate("model-based", 150, {"corridor_labels": True})
+    assert labelled == paper + planner_config.bytes_per_run("plan", 150)
