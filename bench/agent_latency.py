@@ -1,14 +1,18 @@
 """Latency of one agent (a microscope's batch of one): choosing an action, and training between episodes.
 
-    .venv/bin/python bench/agent_latency.py
+    .venv/bin/python bench/agent_latency.py [--corridor-labels]
 
 Targets (issue 3): an action in under 1 ms; training between two episodes (2,000 steps) under 2 s.
+`--corridor-labels`: the environment model labelled by the corridor planner's belief as well
+(AgentConfig.corridor_labels), which draws that belief before each training.
 """
 
 from __future__ import annotations
 
+import argparse
 import statistics
 import time
+from dataclasses import replace
 
 import torch
 
@@ -16,8 +20,13 @@ from simulate_80 import filled_agent  # bench/ is on the path when run as a scri
 
 
 def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--corridor-labels", action="store_true", help="the model labelled by the planner's belief too")
+    args = parser.parse_args()
     torch.set_num_threads(1)  # as `lift` runs
     agent = filled_agent(1, episodes=20)
+    if args.corridor_labels:
+        agent.config = replace(agent.config, corridor_labels=True)
     position = torch.zeros(1, 3, dtype=torch.long)
     for _ in range(100):
         agent.act(position)
