@@ -110,8 +110,7 @@ class CorridorPlanner:
         centre, radius = self.corridor[..., :2], self.corridor[..., 2]
         velocity = _layer_moves(centre)
         at = layer.unsqueeze(-1).expand(*layer.shape, 2)
-        d = _axis_distance(points - centre.gather(1, at), velocity.gather(1, at))
-        p = torch.sigmoid((radius.gather(1, layer) - d) / cfg.edge)
+        p = _chance_inside(points - centre.gather(1, at), velocity.gather(1, at), radius.gather(1, layer), cfg.edge)
         if self.predictive is not None:
             lower = self.predictive.shape[1]
             below = layer < lower
@@ -122,8 +121,7 @@ class CorridorPlanner:
                 corridors = self.predictive[run]  # (lower, count, 3)
                 moves = _layer_moves(corridors[None, ..., :2])[0]
                 offset = points[run, below[run]].unsqueeze(1) - corridors[k, :, :2]
-                held = torch.sigmoid((corridors[k, :, 2] - _axis_distance(offset, moves[k])) / cfg.edge)
-                p[run, below[run]] = held.mean(dim=1)
+                p[run, below[run]] = _chance_inside(offset, moves[k], corridors[k, :, 2], cfg.edge).mean(dim=1)
         return cfg.model_trust * p
 
     @classmethod
@@ -560,9 +558,15 @@ def _predictive_hold(cells: torch.Tensor, predictive: torch.Tensor, edge: float)
     for run in range(runs):
         for lo in range(0, layers, PREDICTIVE_LAYERS):
             part = slice(lo, lo + PREDICTIVE_LAYERS)
-            d = _axis_distance(points[run, part] - centre[run, part, None], velocity[run, part, None])
-            hold[run, part] = torch.sigmoid((radius[run, part, None] - d) / edge).mean(dim=-1)
+            hold[run, part] = _chance_inside(points[run, part] - centre[run, part, None], velocity[run, part, None],
+                                             radius[run, part, None], edge).mean(dim=-1)
     return hold.view(runs, layers, size, size)
+
+
+def _chance_inside(offset: torch.Tensor, velocity: torch.Tensor, radius: torch.Tensor, edge: float) -> torch.Tensor:
+    """The chance the bond holds at lateral offsets (..., 2) from a corridor's axis (moving by `velocity`, of
+    `radius`; all broadcast): a logistic of how far inside the corridor they lie, in units of the soft edge."""
+    return torch.sigmoid((radius - _axis_distance(offset, velocity)) / edge)
 
 
 def _layer_moves(centre: torch.Tensor) -> torch.Tensor:

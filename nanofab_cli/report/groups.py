@@ -81,9 +81,9 @@ PLANE_MIN_LATERAL_ANGSTROM = 0.3
 """A trajectory that never got this far (one lateral lattice step) from the z axis names no plane."""
 
 
-def trajectories_plane(trajectories: Sequence[np.ndarray | None]) -> tuple[float, float]:
-    """The lateral unit vector of the vertical plane through the z axis that the trajectories ((N, 3) Å each; None:
-    not kept) lie nearest to, for the figures drawn on it: the principal direction of all their points' lateral
+def trajectories_plane(trajectories: Sequence[Any]) -> tuple[float, float]:
+    """The lateral unit vector of the vertical plane through the z axis that the trajectories ((N, 3) Å each, as
+    arrays or lists of positions; None or empty: not kept) lie nearest to, for the figures drawn on it: the principal direction of all their points' lateral
     positions (least squares through the axis), pointing the way most of them went. A turned or mirrored tip's paths
     do not lie in the built-in one's plane. The built-in direction where no point got PLANE_MIN_LATERAL_ANGSTROM from
     the z axis."""

@@ -167,8 +167,6 @@ def _showcase(variant: dict[str, Any], options: dict[str, Any]) -> ShowcaseSnaps
         items.append(ValueSnapshot(k, tuple(float(p) for p in snap["params"]), trajectory,
                                    None if rupture is None else tuple(float(c) for c in rupture)))
     # The plane of all the run's kept paths: the early episodes' are short and lean any way, its success's does not.
-    paths = [t for t in trajectories if t] + ([record["success_trajectory"]] if record and record.get("success_trajectory")
-                                              else [])
-    plane = trajectories_plane([np.asarray(t, dtype=float).reshape(-1, 3) for t in paths])
+    plane = trajectories_plane([*trajectories, record.get("success_trajectory") if record else None])
     return ShowcaseSnapshots(variant["variant"], f"run {run_id}", tuple(items), direction_xy=plane, kind=kind,
                              settings=tuple(sorted(options.items())))

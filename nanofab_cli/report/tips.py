@@ -67,8 +67,7 @@ def tip_showcase(tip: str, experiments: list[dict[str, Any]], episodes: list[dic
                 None if trajectory is None else np.asarray(trajectory, dtype=float).reshape(-1, 3),
                 None if rupture is None else tuple(float(c) for c in rupture)))
         # The plane of all the experiment's kept paths, not only the snapshots' (the early ones are short).
-        paths = [np.asarray(r["trajectory"], dtype=float).reshape(-1, 3) for r in episodes
-                 if r["experiment"] == experiment["number"] and r.get("trajectory")]
+        paths = [r.get("trajectory") for r in episodes if r["experiment"] == experiment["number"]]
         return ShowcaseSnapshots(tip, f"{tip}/{experiment['number']}", tuple(snapshots),
                                  direction_xy=trajectories_plane(paths), kind=kind,
                                  settings=tuple(sorted(settings.items())) if isinstance(settings, dict) else ())
