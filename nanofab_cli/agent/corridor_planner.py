@@ -12,7 +12,11 @@ nothing learned by gradient:
    particle's centre moves with a heading, a turn rate and a lateral speed that wander, its radius wanders
    and now and then is drawn anew (a band where the corridor narrows), and at each layer it is weighted by
    how well it explains the evidence there (each held position inside, each rupture outside, through a soft
-   edge of width `edge`; distances are measured across the corridor's tilted axis, `_tube_distance`).
+   edge of width `edge`; distances are measured across the corridor's tilted axis, `_tube_distance`). Within
+   `bonding_radius` of the bonding point (the bonding region, where the molecule still lies in its layer) the bond
+   holds below a plane rather than inside the corridor: each particle carries a plane that rises towards its first
+   heading (`_plane_margin`), and evidence there is weighed by it, so that a rupture near the bonding point tells
+   which way the corridor does not head, and a held path far out to one side which way it does.
    Evidence counts less the older it is (`memory` per episode), because the apex can change; what a
    pretrained memory knew of another tip counts `inherited_weight` as much at first, and fades with this
    tip's episodes, and all of it counts at most `inherited_floor` against a corridor (the new tip may be
@@ -33,14 +37,15 @@ nothing learned by gradient:
    the drawn centre the path to the success height with the best chance that the bond holds all the way
    (the belief's chance at each position, overridden where there is evidence: a recent rupture position is
    avoided, a recent held one trusted). Below `radial_from` that chance is the posterior predictive, the mean
-   over `predictive_corridors` corridors drawn from the filter as the one corridor is (`_predictive_hold`), so
+   over `predictive_corridors` corridors drawn from the filter as the one corridor is (`_predictive_hold`; in the
+   bonding region over their planes), so
    that where the belief is unsure of the narrow lower band the plan keeps to what was seen to hold; above it,
    and for the window and the centre pull everywhere, the one drawn corridor's. The agent then acts by that plan.
 
 Batched over runs (one leading run dimension; the direction search takes them 8 at a time to bound its
 memory), no I/O; its state is the evidence,
-the drawn corridor and the predictive ones, the episode counts and its random generator (`corridor_profile.py`
-writes it).
+the drawn corridor and the predictive ones with their planes, the episode counts and its random generator
+(`corridor_profile.py` writes it).
 """
 
 from __future__ import annotations
@@ -52,9 +57,10 @@ from typing import Any, Mapping
 import torch
 
 from nanofab_cli.agent import lattice
-from nanofab_cli.agent.planner_config import (ANGLE_STEPS, EMPTY, HELD, INHERITED, LAYERS, PREDICTIVE_LAYERS,
-                                              RATE_STEPS, RUPTURED, SEARCH_CHUNK, SEARCH_ROWS, SUCCESS_LAYER_STRIDE,
-                                              SUCCESS_ROWS, VARIANTS, PlannerConfig, config_with, saved_config)
+from nanofab_cli.agent.planner_config import (ANGLE_STEPS, BONDING_TOLERANCE, EMPTY, HELD, INHERITED, LAYERS,
+                                              PREDICTIVE_LAYERS, RATE_STEPS, RUPTURED, SEARCH_CHUNK, SEARCH_ROWS,
+                                              SUCCESS_LAYER_STRIDE, SUCCESS_ROWS, VARIANTS, PlannerConfig, config_with,
+                                              saved_config)
 
 _LATERAL = torch.tensor(lattice.LATERAL_STEP_ANGSTROM)
 _ACTION_LATERAL = lattice.ACTION_STEPS[:, :2]  # (5, 2) lateral lattice step of each action
@@ -87,6 +93,10 @@ class CorridorPlanner:
         """(runs, radial_layer + 1, predictive_corridors, 3) the corridors drawn for the plan's posterior predictive
         below radial_from: centre x, y and radius (Å) at each layer; None: the drawn corridor alone (with
         predictive_corridors 0, or a memory saved before them, until its next draw)."""
+        self.planes: torch.Tensor | None = None
+        """(runs, predictive_corridors, 3) each predictive corridor's plane of the bonding region: its direction and
+        tilt (radians) and offset (Å), `_plane_margin`; None: the bonding region as a corridor too (bonding_radius 0,
+        no predictive corridors, or a memory saved before them, until its next draw)."""
         self._policy: torch.Tensor | None = None
         self._centre: torch.Tensor | None = None
         """(runs, layers + 1, 2) the lateral lattice index of the plan's window centre at each layer (with _policy)."""
@@ -102,8 +112,9 @@ class CorridorPlanner:
     @torch.inference_mode()
     def hold_chance(self, index: torch.Tensor) -> torch.Tensor:
         """(runs, n) the chance the bond holds at lattice positions (runs, n, 3) in the belief alone, as the plan
-        weighs it before the evidence's overrides: below radial_from the predictive corridors' mean, above it the
-        drawn corridor's (`_log_hold`); a position above the top layer as at the top layer."""
+        weighs it before the evidence's overrides: below radial_from the predictive corridors' mean (in the bonding
+        region their planes'), above it the drawn corridor's (`_log_hold`); a position above the top layer as at the
+        top layer."""
         cfg = self.config
         layer = index[..., 2].long().clamp(0, LAYERS)
         points = index[..., :2].float() * _LATERAL
@@ -122,6 +133,12 @@ class CorridorPlanner:
                 moves = _layer_moves(corridors[None, ..., :2])[0]
                 offset = points[run, below[run]].unsqueeze(1) - corridors[k, :, :2]
                 p[run, below[run]] = _chance_inside(offset, moves[k], corridors[k, :, 2], cfg.edge).mean(dim=1)
+        if self.planes is not None:
+            height = layer.float() * lattice.Z_STEP_ANGSTROM
+            bonding = _within(points, height, cfg.bonding_radius) & (layer < self.predictive.shape[1])
+            below_plane = torch.sigmoid(_plane_margin(points.unsqueeze(2), height.unsqueeze(2), self.planes.unsqueeze(1),
+                                                      cfg.edge)).mean(dim=-1)
+            p = torch.where(bonding, below_plane, p)
         return cfg.model_trust * p
 
     @classmethod
@@ -236,7 +253,7 @@ class CorridorPlanner:
         top = min(cfg.radial_layer, LAYERS)
         position = self.trail.float() * _LATERAL  # (runs, rows, layers, 2) Å
         weight = self.evidence_weight()  # (runs, rows)
-        drawn, centre, log_weight, predictive = self._filter_below(top, position, weight)
+        drawn, centre, log_weight, predictive, planes = self._filter_below(top, position, weight)
         if top < LAYERS:
             likelihood = (log_weight - log_weight.max(dim=1, keepdim=True).values).exp()
             believed = (likelihood.unsqueeze(-1) * centre).sum(dim=1) / likelihood.sum(dim=1, keepdim=True)
@@ -244,15 +261,21 @@ class CorridorPlanner:
             drawn[:, top + 1:, 2] = cfg.band_radius
         self.corridor = drawn
         self.predictive = predictive if predictive.shape[2] > 0 else None
+        self.planes = planes if self.predictive is not None else None
         self._policy = None
 
-    def _filter_below(self, top: int, position: torch.Tensor,
-                      weight: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+    def _filter_below(self, top: int, position: torch.Tensor, weight: torch.Tensor
+                      ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor | None]:
         """Filter the particles up to layer `top` against the evidence (its positions in Å and its rows' weights)
         and trace one particle's ancestry per run, and then predictive_corridors more.
 
+        Within bonding_radius of the bonding point evidence is weighed by each particle's plane instead of its
+        corridor (`_plane_margin`): the plane's direction is the particle's first heading, its tilt and offset are
+        drawn from their priors, and all three go with the particle when it is resampled.
+
         Returns the drawn corridor (runs, layers + 1, 3), filled up to `top`, the particles' centres (runs, m, 2)
-        and log weights (runs, m) at `top`, and the predictive corridors (runs, top + 1, predictive_corridors, 3)."""
+        and log weights (runs, m) at `top`, the predictive corridors (runs, top + 1, predictive_corridors, 3) and
+        their planes (runs, predictive_corridors, 3; None with bonding_radius 0)."""
         cfg = self.config
         runs, m = self.runs, cfg.particles
         g = self.generator
@@ -262,6 +285,12 @@ class CorridorPlanner:
         speed = torch.rand(runs, m, generator=g) * cfg.start_speed
         centre = torch.zeros(runs, m, 2)
         log_radius = math.log(cfg.radius) + cfg.radius_spread * torch.randn(runs, m, generator=g)
+        planes = None  # (runs, m, 3): each particle's plane of the bonding region, if it has one
+        if cfg.bonding_radius > 0:
+            tilt = cfg.plane_tilt + cfg.plane_tilt_spread * torch.randn(runs, m, generator=g)
+            offset = cfg.plane_offset + cfg.plane_offset_spread * torch.randn(runs, m, generator=g)
+            planes = torch.stack([heading, tilt, offset], dim=-1)
+        bonding_top = math.floor(cfg.bonding_radius / lattice.Z_STEP_ANGSTROM + 1e-9)
         log_weight = torch.zeros(runs, m)
         states = torch.empty(top + 1, runs, m, 3)
         parents = torch.empty(top + 1, runs, m, dtype=torch.long)
@@ -290,6 +319,12 @@ class CorridorPlanner:
                 radius = log_radius.exp()
                 d = _tube_distance(position[:, :, k], centre, velocity)  # (runs, m, rows)
                 margin = (radius.unsqueeze(-1) - d) / cfg.edge  # > 0 inside
+                if planes is not None and k <= bonding_top:
+                    height = k * lattice.Z_STEP_ANGSTROM
+                    bonding = _within(position[:, :, k], torch.tensor(height), cfg.bonding_radius)
+                    below = _plane_margin(position[:, :, k].unsqueeze(1), torch.tensor(height), planes.unsqueeze(2),
+                                          cfg.edge)  # (runs, m, rows), > 0 below the plane
+                    margin = torch.where(bonding.unsqueeze(1), below, margin)
                 sign = here.float().unsqueeze(1)  # +1 held, -1 ruptured, 0 none
                 loss = torch.nn.functional.logsigmoid(sign * margin) * (sign != 0) * weight.unsqueeze(1)
                 if floored:
@@ -311,6 +346,8 @@ class CorridorPlanner:
                 centre = centre.gather(1, parent.unsqueeze(-1).expand(-1, -1, 2))
                 heading, turn_rate, speed = heading.gather(1, parent), turn_rate.gather(1, parent), speed.gather(1, parent)
                 log_radius = log_radius.gather(1, parent)
+                if planes is not None:
+                    planes = planes.gather(1, parent.unsqueeze(-1).expand(-1, -1, 3))
                 spent = spent.gather(1, parent)
                 log_weight = torch.where(resample.unsqueeze(1), torch.zeros_like(log_weight), log_weight)
             parents[k] = parent
@@ -325,12 +362,15 @@ class CorridorPlanner:
         # The posterior predictive's corridors: more particles by their final weights, each traced the same way.
         count = cfg.predictive_corridors
         predictive = torch.empty(runs, top + 1, count, 3)
+        predictive_planes = None
         if count:
             index = torch.multinomial(log_weight.exp(), count, replacement=True, generator=g)  # (runs, count)
+            if planes is not None:
+                predictive_planes = planes.gather(1, index.unsqueeze(-1).expand(-1, -1, 3))
             for k in range(top, -1, -1):
                 predictive[:, k] = states[k].gather(1, index.unsqueeze(-1).expand(-1, -1, 3))
                 index = parents[k].gather(1, index)
-        return drawn, centre, log_weight, predictive
+        return drawn, centre, log_weight, predictive, predictive_planes
 
     def _search_direction(self, start: torch.Tensor, believed: torch.Tensor, position: torch.Tensor,
                           weight: torch.Tensor) -> torch.Tensor:
@@ -463,7 +503,8 @@ class CorridorPlanner:
 
     def _log_hold(self, cells: torch.Tensor) -> torch.Tensor:
         """log P(the bond holds) at lattice cells (runs, L+1, size, size, 2): the belief's (below radial_from the
-        predictive corridors' mean, above it the drawn corridor's), then the evidence's."""
+        predictive corridors' mean, in the bonding region their planes', above it the drawn corridor's), then the
+        evidence's."""
         cfg = self.config
         centre, radius = self.corridor[..., :2], self.corridor[..., 2]
         velocity = _layer_moves(centre)
@@ -475,6 +516,15 @@ class CorridorPlanner:
         if self.predictive is not None:
             lower = self.predictive.shape[1]
             p[:, :lower] = cfg.model_trust * _predictive_hold(cells[:, :lower], self.predictive, cfg.edge)
+            if self.planes is not None:
+                # The bonding region's layers: there the chance is the mean of the planes', within bonding_radius.
+                near = min(lower, math.floor(cfg.bonding_radius / lattice.Z_STEP_ANGSTROM + 1e-9) + 1)
+                points = cells[:, :near].float() * _LATERAL  # (runs, near, size, size, 2)
+                height = (torch.arange(near, dtype=torch.float32) * lattice.Z_STEP_ANGSTROM).view(1, near, 1, 1)
+                bonding = _within(points, height, cfg.bonding_radius)
+                below = torch.sigmoid(_plane_margin(points.unsqueeze(-2), height.unsqueeze(-1),
+                                                    self.planes.view(runs, 1, 1, 1, -1, 3), cfg.edge))
+                p[:, :near] = torch.where(bonding, cfg.model_trust * below.mean(dim=-1), p[:, :near])
         # Evidence at each cell: the heaviest recent held and rupture weights recorded there.
         weight = self.evidence_weight()  # (runs, rows)
         held_w, rupture_w = _evidence_on_cells(self.trail, self.outcome, weight, cells)
@@ -493,6 +543,7 @@ class CorridorPlanner:
         self._current = self._current[rows]
         self.corridor = self.corridor[rows]
         self.predictive = None if self.predictive is None else self.predictive[rows]
+        self.planes = None if self.planes is None else self.planes[rows]
         self._policy = None if self._policy is None else self._policy[rows]
         self._centre = None if self._policy is None else self._centre[rows]
 
@@ -504,12 +555,15 @@ class CorridorPlanner:
     def snapshot(self, row: int) -> list[float]:
         """Run `row`'s belief as the plan weighs it, flat (planner_config.SNAPSHOT_CORRIDOR): the drawn corridor's
         centre x, y and radius (Å) at each layer; then, if it has predictive corridors, their count and layers and
-        their centres and radii at those layers. Rounded to 0.1 mÅ: a record for figures (belief.pt keeps the
-        belief exact), of about 10,000 numbers at the default settings."""
+        their centres and radii at those layers, and then their planes of the bonding region if it has them. Rounded
+        to 0.1 mÅ: a record for figures (belief.pt keeps the belief exact), of about 10,000 numbers at the default
+        settings."""
         values = self.corridor[row].flatten()
         if self.predictive is not None:
             layers, count = self.predictive.shape[1], self.predictive.shape[2]
             values = torch.cat([values, torch.tensor([float(count), float(layers)]), self.predictive[row].flatten()])
+            if self.planes is not None:
+                values = torch.cat([values, self.planes[row].flatten()])
         return [round(v, 4) for v in values.tolist()]
 
     def state_dict(self) -> dict[str, Any]:
@@ -521,6 +575,7 @@ class CorridorPlanner:
             "recorded": self.recorded.clone(),
             "corridor": self.corridor.clone(),
             **({} if self.predictive is None else {"predictive": self.predictive.clone()}),
+            **({} if self.planes is None else {"planes": self.planes.clone()}),
             "generator": self.generator.get_state(),
         }
 
@@ -540,6 +595,10 @@ class CorridorPlanner:
         self.corridor = state["corridor"].clone()
         predictive = state.get("predictive")
         self.predictive = predictive.clone() if predictive is not None and predictive.shape[2] > 0 else None
+        planes = state.get("planes")
+        usable = (self.predictive is not None and planes is not None and planes.shape[1] == self.predictive.shape[2]
+                  and self.config.bonding_radius > 0)
+        self.planes = planes.clone() if usable else None
         self.generator.set_state(state["generator"])
         self._current = torch.full((self.episodes.shape[0],), -1, dtype=torch.long)
         self._policy = None
@@ -561,6 +620,23 @@ def _predictive_hold(cells: torch.Tensor, predictive: torch.Tensor, edge: float)
             hold[run, part] = _chance_inside(points[run, part] - centre[run, part, None], velocity[run, part, None],
                                              radius[run, part, None], edge).mean(dim=-1)
     return hold.view(runs, layers, size, size)
+
+
+def _within(points: torch.Tensor, height: torch.Tensor, radius: float) -> torch.Tensor:
+    """Whether lateral points (..., 2, Å) at `height` (..., Å) lie within `radius` of the bonding point; a lattice
+    position at the radius to rounding (a 3-4-5 triangle of steps) counts as within, as the report counts it."""
+    return points.pow(2).sum(-1) + height ** 2 <= radius ** 2 + BONDING_TOLERANCE
+
+
+def _plane_margin(points: torch.Tensor, height: torch.Tensor, planes: torch.Tensor, edge: float) -> torch.Tensor:
+    """How far below a plane of the bonding region lateral points (..., 2, Å) at `height` (..., Å) lie, in units of
+    the soft edge (> 0 below: the bond holds); `planes` (..., 3): direction phi and tilt t (radians), offset b (Å);
+    the three broadcast together. The plane is n . p = b with n = (-sin t cos phi, -sin t sin phi, cos t): it rises
+    towards phi by tan(t) per Å and passes b from the bonding point."""
+    direction, tilt, offset = planes.unbind(-1)
+    along = points[..., 0] * torch.cos(direction) + points[..., 1] * torch.sin(direction)
+    above = -torch.sin(tilt) * along + torch.cos(tilt) * height
+    return (offset - above) / edge
 
 
 def _chance_inside(offset: torch.Tensor, velocity: torch.Tensor, radius: torch.Tensor, edge: float) -> torch.Tensor:

@@ -7,7 +7,9 @@ row left empty); for a person reading the profile, this tip's rupture positions 
 belief.pt holds the episode counts, the corridor last drawn from the belief (centre x, y and radius
 at each layer, Å), the corridors drawn with it for the plan's posterior predictive below radial_from
 (the same, per corridor; a profile saved before them lacks them, and its plan uses the drawn corridor
-alone until the next draw) and the random generator's state.
+alone until the next draw), their planes of the bonding region (direction, tilt, offset per corridor; a profile
+saved before 2026-12-24's thirteenth session, or with bonding_radius 0, lacks them, and its plan weighs the bonding
+region by the corridors until the next draw) and the random generator's state.
 
 The store has checked every array's name, dtype and shape against a fresh agent's (profile_schema.check_arrays);
 what is left here is what only this agent knows. No I/O.
@@ -33,10 +35,10 @@ EVIDENCE = ArrayFile(
     free_axes={"trail": 1, "outcome": 1, "recorded": 1},  # the number of evidence rows
     for_people=("rupture_positions_angstrom",),
 )
-BELIEF = ArrayFile("belief.pt", optional=("predictive",))
-_BELIEF_ARRAYS = ("episodes", "corridor", "predictive", "generator")
+BELIEF = ArrayFile("belief.pt", optional=("predictive", "planes"))
+_BELIEF_ARRAYS = ("episodes", "corridor", "predictive", "planes", "generator")
 """The state's entries in belief.pt; `predictive` is missing from a state and a file saved before it, and from those of a
-planner with predictive_corridors 0."""
+planner with predictive_corridors 0; `planes` from those too, and from those saved before them or with bonding_radius 0."""
 
 
 def rupture_positions(evidence: dict[str, np.ndarray]) -> np.ndarray:
@@ -102,14 +104,16 @@ class CorridorPlannerArrays:
 
     def check_snapshot(self, field: str, values: list) -> None:
         """The drawn corridor (centre x, y and radius at each of the LAYERS + 1 layers) and, optionally, the
-        predictive corridors after it (planner_config.SNAPSHOT_CORRIDOR): finite numbers, radii positive."""
+        predictive corridors after it and their planes (planner_config.SNAPSHOT_CORRIDOR): finite numbers, radii
+        positive."""
         if not all(is_number(v) and math.isfinite(v) for v in values):
             raise SchemaError(field, "must be finite numbers: the drawn corridor's and its predictive corridors'")
         try:
             predictive_shape(values)
         except ValueError as exc:
             raise SchemaError(field, str(exc)) from None
-        radii = values[2:SNAPSHOT_CORRIDOR:3] + values[SNAPSHOT_CORRIDOR + 4::3]
+        count, layers = predictive_shape(values)
+        radii = values[2:SNAPSHOT_CORRIDOR:3] + values[SNAPSHOT_CORRIDOR + 4:SNAPSHOT_CORRIDOR + 2 + 3 * count * layers:3]
         if min(radii) <= 0:
             raise SchemaError(field, "holds a corridor radius that is not positive")
 

@@ -6,6 +6,7 @@ the estimate of a run's memory is here for the same reason.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, fields, replace
 from typing import Any, Mapping, Sequence
 
@@ -20,6 +21,10 @@ MAX_PREDICTIVE_CORRIDORS = 4096
 
 VARIANTS = ("plan",)
 """`simulate --agent plan`: the corridor planner's one variant."""
+
+BONDING_TOLERANCE = 1e-4
+"""Å²: a position whose squared distance from the bonding point exceeds bonding_radius² by no more lies within it
+(lattice positions often lie exactly at 3 Å, which float32 and float64 round either way)."""
 
 HELD, RUPTURED, UNSEEN = 1, -1, 0
 """An evidence row's outcome at a layer: the bond held there, broke there, or the episode did not reach it."""
@@ -65,6 +70,28 @@ class PlannerConfig:
     inherited_weight: float = 0.3
     """The weight of a pretrained memory's evidence, which came from another tip, when it is handed over; it
     fades by `memory` with each episode of the new tip."""
+    bonding_radius: float = 3.0
+    """Within this distance (Å) of the bonding point, the bonding region, the bond holds below a plane rather than
+    inside a corridor: the molecule still lies in its layer there and is peeled about its anchor, so the tip may go
+    anywhere on the side of a plane through the bonding region that rises towards the way the molecule is lifted,
+    and breaks it beyond. Each particle carries such a plane (its direction the particle's first heading, its tilt
+    and offset drawn from `plane_tilt` and `plane_offset`), and evidence within this distance is weighed by it, not
+    by the corridor; the plan takes the chance below there as the predictive corridors' planes' mean. A held path
+    that leaves the bonding point far to one side says the corridor heads that way, a rupture near it that it heads
+    away, where a corridor explained both by its radius and learnt the heading slowly (README, thirteenth session:
+    the lower band was passed 2.3 episodes sooner on tuning seeds). 0: a corridor there too, as before 2026-12-24."""
+    plane_tilt: float = 0.61
+    """The plane's tilt from the horizontal before any evidence (radians; 0.61 is 35 degrees): it rises by
+    tan(plane_tilt) Å per Å towards the particle's heading."""
+    plane_tilt_spread: float = 0.17
+    """The spread of that tilt (standard deviation, radians; 10 degrees)."""
+    plane_offset: float = 1.75
+    """How far the plane passes from the bonding point before any evidence (Å): straight above it the bond breaks
+    at about plane_offset / cos(plane_tilt)."""
+    plane_offset_spread: float = 0.4
+    """The spread of that offset (standard deviation, Å). Both spreads are twice what the simulated tips of the
+    population need (tilts of 32-40 degrees, offsets of 1.6-1.9 Å): on tuning seeds the lower band was passed as soon
+    with these as with 5 degrees and 0.2 Å (README, thirteenth session), and a real bonding region is not ours."""
     radial_from: float = 5.0
     """Above this height (Å) the corridor keeps its direction from the bonding point, and that direction is
     searched rather than filtered: the molecule is peeled about its anchor, so beyond the bonding region the path
@@ -128,14 +155,16 @@ class PlannerConfig:
             raise ValueError(f"window must be a whole number from 1 to 100, found {self.window}")
         for name in ("start_speed", "speed_noise", "heading_noise", "turn_rate_spread", "turn_rate_noise", "radius",
                      "radius_spread", "radius_noise", "edge", "centre_pull", "lower_centre_pull", "radial_from",
-                     "direction_spread", "band_radius"):
+                     "direction_spread", "band_radius", "plane_offset"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and 0 < value < 1e3):
                 raise ValueError(f"{name} must be a positive number below 1000, found {value}")
-        for name in ("success_pull", "inherited_floor"):
+        for name in ("success_pull", "inherited_floor", "bonding_radius", "plane_tilt_spread", "plane_offset_spread"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and 0 <= value < 1e3):
                 raise ValueError(f"{name} must be a number from 0 to below 1000, found {value}")
+        if not (isinstance(self.plane_tilt, (int, float)) and 0 < self.plane_tilt < math.pi / 2):
+            raise ValueError(f"plane_tilt must be an angle in radians between 0 and pi/2, found {self.plane_tilt}")
         for name in ("radius_jump", "memory", "inherited_weight", "model_trust", "held_trust", "rupture_trust"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and 0 < value <= 1):
@@ -168,7 +197,8 @@ about 11 MB at the default settings)."""
 SNAPSHOT_CORRIDOR = 3 * (LAYERS + 1)
 """A snapshot's first values (corridor_planner.snapshot): the drawn corridor's centre x, y and radius (Å) at each
 layer. Then, if the plan had predictive corridors, their count and their layers, and their centre x, y and radius
-at each of those layers (layer by layer, and within a layer corridor by corridor)."""
+at each of those layers (layer by layer, and within a layer corridor by corridor); and then, if it had their planes
+of the bonding region (`PlannerConfig.bonding_radius`), each corridor's plane: direction, tilt (radians), offset (Å)."""
 
 
 def predictive_shape(values: Sequence[float]) -> tuple[int, int]:
@@ -187,10 +217,18 @@ def predictive_shape(values: Sequence[float]) -> tuple[int, int]:
         raise ValueError(f"its predictive corridors' count {count:g} and layers {layers:g} must be whole numbers "
                          f"from 1 to {MAX_PREDICTIVE_CORRIDORS} and from 1 to {LAYERS + 1}")
     expected = SNAPSHOT_CORRIDOR + 2 + 3 * int(count) * int(layers)
-    if n != expected:
+    if n not in (expected, expected + 3 * int(count)):
         raise ValueError(f"{n} values, expected {expected} for {int(count)} predictive corridors over "
-                         f"{int(layers)} layers")
+                         f"{int(layers)} layers, or {expected + 3 * int(count)} with their planes")
     return int(count), int(layers)
+
+
+def snapshot_planes(values: Sequence[float]) -> Sequence[float] | None:
+    """The values of a snapshot's planes of the bonding region (direction, tilt, offset of each predictive corridor,
+    SNAPSHOT_CORRIDOR), None if it has none; a ValueError as `predictive_shape` for a snapshot of another layout."""
+    count, layers = predictive_shape(values)
+    start = SNAPSHOT_CORRIDOR + 2 + 3 * count * layers if count else len(values)
+    return values[start:] if len(values) > start else None
 
 
 RETIRED = ("polar_rate_spread", "direction_noise")
@@ -243,4 +281,12 @@ def bytes_per_run(variant: str, max_episodes: int, options: Mapping[str, Any] | 
     # a time.
     lower = min(config.radial_layer, LAYERS) + 1
     predictive = config.predictive_corridors * (lower * 3 * 4 + PREDICTIVE_LAYERS * size * size * 4 * 6)
-    return evidence + filtering + direction + planning + predictive
+    # The bonding region's planes: the particles' (and their margins to one layer's evidence rows), the predictive
+    # corridors', and the plan's chance under each of those at every cell of the bonding region's layers (about four
+    # tensors of them at once).
+    planes = 0
+    if config.bonding_radius > 0:
+        near = min(math.floor(config.bonding_radius / Z_STEP_ANGSTROM + 1e-9) + 1, lower)
+        planes = (config.particles * (3 * 4 + max_episodes * 4 * 2) + config.predictive_corridors * 3 * 4
+                  + near * size * size * config.predictive_corridors * 4 * 4)
+    return evidence + filtering + direction + planning + predictive + planes

@@ -8,7 +8,9 @@ the planner's own, with the settings the run was made with (`belief_settings` of
 those not given): model_trust times a
 logistic of how far inside a corridor a position lies, in units of the soft edge, the distance measured across
 the corridor's tilted axis as the planner measures it; in the predictive corridors' layers the mean of that
-over them, above them the drawn corridor's. A snapshot taken before snapshots kept the predictive corridors
+over them, above them the drawn corridor's; within bonding_radius of the bonding point, where the snapshot holds the
+predictive corridors' planes of the bonding region, the mean over those planes of a logistic of how far below the
+plane a position lies (the planner's `_plane_margin`). A snapshot taken before snapshots kept the predictive corridors
 (or of a plan without them) is drawn by its drawn corridor alone. The evidence's overrides of the plan (a
 recent rupture avoided, a recent held position trusted) are not drawn: this is the belief. numpy only.
 """
@@ -20,11 +22,12 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from drivers.task import Z_STEP_ANGSTROM
-from nanofab_cli.agent.planner_config import LAYERS, SNAPSHOT_CORRIDOR, PlannerConfig, config_with, predictive_shape
+from nanofab_cli.agent.planner_config import (BONDING_TOLERANCE, LAYERS, SNAPSHOT_CORRIDOR, PlannerConfig, config_with,
+                                              predictive_shape, snapshot_planes)
 from nanofab_cli.report.groups import ReportError, ShowcaseSnapshots
 from nanofab_cli.report.value import ValuePlane, snapshot_plane
 
-FIGURE_SETTINGS = ("edge", "model_trust")
+FIGURE_SETTINGS = ("edge", "model_trust", "bonding_radius")
 """The planner's settings that the chance drawn here depends on (the snapshot holds the corridors themselves)."""
 
 
@@ -60,9 +63,26 @@ def _hold_probability(values: np.ndarray, positions: np.ndarray, config: Planner
     drawn = values[:SNAPSHOT_CORRIDOR].reshape(LAYERS + 1, 1, 3)
     hold[~below] = _corridors_hold(drawn, layer[~below], positions[~below], config.edge)[:, 0]
     if count:
-        predictive = values[SNAPSHOT_CORRIDOR + 2:].reshape(lower, count, 3)
+        predictive = values[SNAPSHOT_CORRIDOR + 2:SNAPSHOT_CORRIDOR + 2 + 3 * count * lower].reshape(lower, count, 3)
         hold[below] = _corridors_hold(predictive, layer[below], positions[below], config.edge).mean(axis=1)
+        planes = snapshot_planes(values)
+        if planes is not None:
+            height = layer * Z_STEP_ANGSTROM
+            distance2 = (positions[:, :2] ** 2).sum(axis=1) + height ** 2
+            bonding = below & (distance2 <= config.bonding_radius ** 2 + BONDING_TOLERANCE)
+            hold[bonding] = _planes_hold(np.reshape(planes, (count, 3)), positions[bonding, :2],
+                                         height[bonding], config.edge).mean(axis=1)
     return config.model_trust * hold
+
+
+def _planes_hold(planes: np.ndarray, lateral: np.ndarray, height: np.ndarray, edge: float) -> np.ndarray:
+    """(N, count): the chance the bond holds at lateral positions (N, 2) at heights (N,) below each of the planes
+    (count, 3: direction, tilt, offset): a logistic of how far below the plane n . p = offset a position lies, with
+    n = (-sin tilt cos direction, -sin tilt sin direction, cos tilt)."""
+    direction, tilt, offset = planes[:, 0], planes[:, 1], planes[:, 2]
+    along = lateral[:, :1] * np.cos(direction) + lateral[:, 1:2] * np.sin(direction)
+    above = -np.sin(tilt) * along + np.cos(tilt) * height[:, None]
+    return 1.0 / (1.0 + np.exp(-(offset - above) / edge))
 
 
 def _corridors_hold(corridors: np.ndarray, layer: np.ndarray, positions: np.ndarray, edge: float) -> np.ndarray:

@@ -8,7 +8,7 @@ import torch
 
 from drivers.simulated.tip import SimulatedTip, TipBatch
 from nanofab_cli.agent import corridor_profile, planner_config
-from nanofab_cli.agent.corridor_planner import HELD, RUPTURED, CorridorPlanner
+from nanofab_cli.agent.corridor_planner import HELD, RUPTURED, CorridorPlanner, _predictive_hold
 from nanofab_cli.agent.planner_config import LAYERS, PlannerConfig
 from nanofab_cli.benchmark.environment import LiftingEnvironment
 from nanofab_cli.benchmark.runner import run_episode, simulate_variant
@@ -321,9 +321,11 @@ def test_ruptures_of_this_tip_on_another_tips_way_outweigh_all_that_tips_evidenc
         agent.train()
         distance = (agent.corridor[:, 40, :2] - theirs[40].float() * 0.3).norm(dim=1)
         contained[floor] = int((distance < agent.corridor[:, 40, 2]).sum())
-    # Above the ruptures most drawn corridors leave the other tip's way; without the floor nearly all keep to it,
-    # because each of its held positions counted against a corridor that left it.
-    assert contained[PlannerConfig().inherited_floor] < runs / 2 and contained[0.0] > 3 * runs / 4
+    # Above the ruptures many drawn corridors leave the other tip's way (about half; the other tip's held positions
+    # within bonding_radius speak of the plane of the bonding region there, not of the corridor, so this tip's held
+    # positions there no longer push its corridor off that way either); without the floor nearly all keep to it,
+    # because each of the other tip's held positions counted against a corridor that left it.
+    assert contained[PlannerConfig().inherited_floor] < 2 * contained[0.0] / 3 and contained[0.0] > 3 * runs / 4
 
 
 @pytest.mark.parametrize("radial_from", [0.01, 0.1, 13.9])
@@ -405,9 +407,14 @@ def test_a_snapshot_holds_the_drawn_and_the_predictive_corridors_and_the_profile
     lower = PlannerConfig().radial_layer + 1
     assert snapshot[corridor: corridor + 2] == [8.0, float(lower)]
     assert np.allclose(snapshot[:corridor], agent.corridor[1].flatten().numpy(), atol=1e-4)
-    assert np.allclose(np.reshape(snapshot[corridor + 2:], (lower, 8, 3)), agent.predictive[1].numpy(), atol=1e-4)
+    planes = corridor + 2 + 3 * 8 * lower
+    assert np.allclose(np.reshape(snapshot[corridor + 2:planes], (lower, 8, 3)), agent.predictive[1].numpy(), atol=1e-4)
+    assert np.allclose(np.reshape(snapshot[planes:], (8, 3)), agent.planes[1].numpy(), atol=1e-4)
+    assert planner_config.snapshot_planes(snapshot) == snapshot[planes:]
     arrays = corridor_profile.ARRAYS
     arrays.check_snapshot("value_snapshot_params", snapshot)
+    arrays.check_snapshot("value_snapshot_params", snapshot[:planes])  # recorded before snapshots kept the planes
+    assert planner_config.snapshot_planes(snapshot[:planes]) is None
     arrays.check_snapshot("value_snapshot_params", snapshot[:corridor])  # recorded before snapshots kept them
     no_radius = list(snapshot)
     no_radius[corridor + 2 + 3 * 8 * 7 + 2] = 0.0  # a predictive corridor's radius at layer 7
@@ -449,6 +456,7 @@ def test_below_radial_from_the_plan_weighs_each_position_by_the_mean_of_the_pred
     predictive[..., 2] = 1.0
     predictive[:, :, 1, 0] = 2.0
     agent.predictive = predictive
+    agent.planes = None  # the bonding region weighed by the corridors too (its planes: the test below)
     hold = agent._log_hold(_centre_cells(agent)).exp()[0, :, 0, 0]
     inside = cfg.model_trust * torch.sigmoid(torch.tensor(1.0 / cfg.edge))
     outside = cfg.model_trust * torch.sigmoid(torch.tensor(-1.0 / cfg.edge))
@@ -456,6 +464,72 @@ def test_below_radial_from_the_plan_weighs_each_position_by_the_mean_of_the_pred
     assert float(hold[top + 10]) == pytest.approx(float(inside), rel=1e-5)  # above it: the drawn corridor's
     agent.predictive = None
     assert float(agent._log_hold(_centre_cells(agent)).exp()[0, 10, 0, 0]) == pytest.approx(float(inside), rel=1e-5)
+
+
+def test_in_the_bonding_region_the_plan_weighs_each_position_by_the_mean_of_the_predictive_corridors_planes():
+    agent = small(runs=1)
+    cfg = agent.config
+    agent.corridor = torch.zeros(1, LAYERS + 1, 3)
+    agent.corridor[..., 2] = 1.0
+    predictive = torch.zeros(1, cfg.radial_layer + 1, 2, 3)
+    predictive[..., 2] = 1.0
+    agent.predictive = predictive
+    # Two planes of 35 degrees through 1.75 Å from the bonding point, rising towards +x and towards -x.
+    tilt, offset = math.radians(35.0), 1.75
+    agent.planes = torch.tensor([[[0.0, tilt, offset], [math.pi, tilt, offset]]])
+    cells = _centre_cells(agent).clone()
+    cells[..., 0] += 5  # 1.5 Å towards +x from the centre
+    # Less the plan's pull to the drawn centre, 1.5 radii of it away (below radial_from, lower_centre_pull).
+    hold = agent._log_hold(cells).exp()[0, :, 0, 0] / math.exp(-cfg.lower_centre_pull * 1.5 ** 2)
+
+    def below(direction, layer):  # the chance under one plane at (1.5, 0) Å, layer's height, in plain arithmetic
+        height = -math.sin(tilt) * 1.5 * math.cos(direction) + math.cos(tilt) * layer * 0.1
+        return 1.0 / (1.0 + math.exp(-(offset - height) / cfg.edge))
+
+    for layer in (5, 15, 25):  # within bonding_radius (3 Å) of the bonding point: the planes' mean
+        expected = cfg.model_trust * (below(0.0, layer) + below(math.pi, layer)) / 2
+        assert float(hold[layer]) == pytest.approx(expected, rel=1e-4)
+    assert below(0.0, 25) > 0.99 and below(math.pi, 25) < 0.01  # at 2.5 Å: under the first plane only
+    # Beyond it (1.5 Å aside at z = 2.9 Å is 3.26 Å away) the corridors' again.
+    corridors = _predictive_hold(cells[:, :cfg.radial_layer + 1], predictive, cfg.edge)[0, :, 0, 0]
+    assert float(hold[29]) == pytest.approx(cfg.model_trust * float(corridors[29]), rel=1e-4)
+    # hold_chance (the environment model's labels, the report's figure) weighs them alike.
+    index = torch.tensor([[[5, 0, 25], [5, 0, 29]]])
+    assert agent.hold_chance(index)[0].tolist() == pytest.approx([float(hold[25]), float(hold[29])], rel=1e-4)
+
+
+@pytest.mark.parametrize("azimuth", [0.0, 2.0, -2.5])
+def test_the_bonding_regions_evidence_tells_the_planes_which_way_the_corridor_heads(azimuth):
+    """A rupture close to the bonding point says the corridor heads away from it; a path that held far out to one
+    side low down says it heads that way. The predictive corridors' planes then point so; without a bonding region
+    the planner keeps none."""
+    direction = torch.tensor([math.cos(azimuth), math.sin(azimuth)])
+
+    def path(lateral_per_layer, layers):  # lateral lattice indices of a straight path in `azimuth`
+        k = torch.arange(LAYERS + 1, dtype=torch.float64).clamp(max=layers)
+        return torch.round(k.unsqueeze(1) * lateral_per_layer * direction.double() / 0.3).to(torch.int16)
+
+    def planes_after(held_to, ruptured, lateral_per_layer, **options):
+        agent = small(runs=4, seed=1, particles=256, predictive_corridors=64, **options)
+        agent.trail = path(lateral_per_layer, held_to).expand(4, 1, LAYERS + 1, 2).clone()
+        agent.outcome = torch.zeros(4, 1, LAYERS + 1, dtype=torch.int8)
+        agent.outcome[:, 0, 1:held_to + 1] = HELD
+        if ruptured:
+            agent.outcome[:, 0, held_to] = RUPTURED
+        agent.recorded = torch.zeros(4, 1, dtype=torch.long)
+        agent.episodes = torch.ones(4, dtype=torch.long)
+        agent.train()
+        return agent.planes
+
+    def towards(planes):  # the mean cosine between the planes' directions and the path's
+        return float(torch.cos(planes[..., 0] - azimuth).mean())
+
+    # Out at 0.2 Å a layer and broken at z = 1.2 Å (2.7 Å from the bonding point): the corridor heads elsewhere.
+    assert towards(planes_after(12, True, 0.2)) < -0.3
+    # Out at 0.1 Å a layer and held to z = 2.1 Å (2.97 Å from the bonding point, all of it within the bonding
+    # region), higher than the bond holds straight above the bonding point: it heads that way.
+    assert towards(planes_after(21, False, 0.1)) > 0.4
+    assert planes_after(12, True, 0.2, bonding_radius=0.0) is None
 
 
 def _lifted(episodes, **options):
@@ -497,6 +571,44 @@ def test_its_predictive_corridors_are_drawn_from_the_belief_and_resume_from_the_
     assert torch.equal(part.predictive[0], agent.predictive[1])
 
 
+def test_the_planes_of_the_bonding_region_resume_from_the_profile_and_a_profile_saved_before_them_plans_without():
+    agent = _lifted(3)
+    assert agent.planes.shape == (2, agent.config.predictive_corridors, 3)
+    arrays = corridor_profile.ARRAYS
+    files = arrays.arrays(agent.state_dict())
+    assert torch.equal(files[corridor_profile.BELIEF.name]["planes"], agent.planes)
+    resumed = CorridorPlanner.from_state_dict(arrays.state(files, agent.state_dict()["config"]))
+    assert torch.equal(resumed.planes, agent.planes) and torch.equal(resumed._plan(), agent._plan())
+    # Saved before them (or by a planner without a bonding region): the bonding region is weighed by the corridors
+    # until the next draw, which draws the planes again.
+    files[corridor_profile.BELIEF.name].pop("planes")
+    older = CorridorPlanner.from_state_dict(arrays.state(files, agent.state_dict()["config"]))
+    assert older.planes is None and not torch.equal(older._plan(), agent._plan())
+    older.train()
+    assert older.planes.shape == agent.planes.shape
+    # A run's own planes go with it when the batch is cut; a planner told there is no bonding region keeps none.
+    assert torch.equal(agent.subset(torch.tensor([1])).planes[0], agent.planes[1])
+    flat = _lifted(1, bonding_radius=0.0)
+    assert flat.planes is None and "planes" not in flat.state_dict()
+    state = dict(agent.state_dict(), config={**agent.state_dict()["config"], "bonding_radius": 0.0})
+    assert CorridorPlanner.from_state_dict(state).planes is None
+
+
+@pytest.mark.parametrize("options, words", [
+    ({"bonding_radius": -1.0}, "bonding_radius must be a number from 0"),
+    ({"plane_tilt": 1.6}, "plane_tilt must be an angle in radians between 0 and pi/2"),
+    ({"plane_tilt": 0.0}, "plane_tilt must be an angle"),
+    ({"plane_offset": 0.0}, "plane_offset must be a positive number"),
+    ({"plane_tilt_spread": -0.1}, "plane_tilt_spread must be a number from 0"),
+    ({"plane_offset_spread": float("nan")}, "plane_offset_spread must be a number from 0"),
+])
+def test_the_bonding_regions_settings_are_checked(options, words):
+    with pytest.raises(ValueError, match=words):
+        planner_config.config_with(options)
+    with pytest.raises(SchemaError, match=next(iter(options))):
+        corridor_profile.ARRAYS.check_config(options)
+
+
 def test_without_predictive_corridors_the_plan_follows_the_drawn_corridor_alone():
     agent = _lifted(3, predictive_corridors=0)
     assert agent.predictive is None and "predictive" not in agent.state_dict()  # one form of "none"
@@ -521,3 +633,9 @@ def test_the_predictive_corridors_setting_is_checked_and_counted():
     assert planner_config.bytes_per_run("plan", 10, {"predictive_corridors": 256}) > planner_config.bytes_per_run("plan", 10)
     assert (planner_config.bytes_per_run("plan", 10, {"predictive_corridors": 0})
             < planner_config.bytes_per_run("plan", 10))
+
+
+def test_the_bonding_regions_planes_are_counted_in_a_runs_memory():
+    assert (planner_config.bytes_per_run("plan", 10, {"bonding_radius": 0.0})
+            < planner_config.bytes_per_run("plan", 10)
+            < planner_config.bytes_per_run("plan", 10, {"bonding_radius": 4.0}))

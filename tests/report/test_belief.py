@@ -91,22 +91,28 @@ def test_snapshots_of_either_layout_are_drawn_together_and_a_damaged_layout_is_r
 
 
 def test_the_figure_draws_the_plans_own_belief_below_radial_from():
-    """The report's chance is the planner's: below radial_from the mean of its predictive corridors, as it plans."""
+    """The report's chance is the planner's: below radial_from the mean of its predictive corridors, as it plans, and
+    within the bonding region the mean of their planes'."""
     import torch
 
     from nanofab_cli.agent.corridor_planner import CorridorPlanner, _predictive_hold
 
     agent = CorridorPlanner.create("plan", 1, seed=3, options={"particles": 64, "predictive_corridors": 16})
     lower = agent.predictive.shape[1]
-    span = torch.arange(-4, 5)
+    span = torch.arange(-12, 13)
     layer = torch.arange(lower)
-    cells = torch.stack(torch.meshgrid(span, span, indexing="ij"), dim=-1).view(1, 1, 9, 9, 2).expand(1, lower, 9, 9, 2)
-    plan = PlannerConfig().model_trust * _predictive_hold(cells, agent.predictive, PlannerConfig().edge)
-    positions = torch.cat([cells.float() * 0.3, (layer.float() * 0.1).view(1, -1, 1, 1, 1).expand(1, len(layer), 9, 9, 1)],
-                          dim=-1).reshape(-1, 3).numpy()
-    drawn = hold_probabilities([agent.snapshot(0)], positions)[0]
-    assert np.allclose(drawn, plan.reshape(-1).numpy(), atol=2e-3)
+    cells = torch.stack(torch.meshgrid(span, span, indexing="ij"), dim=-1).view(1, 1, 25, 25, 2).expand(1, lower, 25, 25, 2)
+    index = torch.cat([cells, layer.view(1, -1, 1, 1, 1).expand(1, lower, 25, 25, 1)], dim=-1).reshape(1, -1, 3)
+    plan = agent.hold_chance(index)[0]  # the plan's belief before the evidence's overrides
+    positions = index[0].float() * torch.tensor([0.3, 0.3, 0.1])
+    drawn = hold_probabilities([agent.snapshot(0)], positions.numpy())[0]
+    assert np.allclose(drawn, plan.numpy(), atol=2e-3)
     assert drawn.max() > 0.5 and drawn.min() < 0.5  # the window holds both sides of the belief's edge
+    # Within the bonding region that is the planes', not the corridors': the two differ there, and agree beyond.
+    corridors = PlannerConfig().model_trust * _predictive_hold(cells, agent.predictive, PlannerConfig().edge).reshape(-1)
+    bonding = positions.pow(2).sum(dim=1) <= PlannerConfig().bonding_radius ** 2 + 1e-4
+    assert float((corridors - plan)[bonding].abs().max()) > 0.3
+    assert np.allclose(drawn[~bonding.numpy()], corridors[~bonding].numpy(), atol=2e-3)
 
 
 def test_the_chance_is_drawn_with_the_settings_the_run_was_made_with():

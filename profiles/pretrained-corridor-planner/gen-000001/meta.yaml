@@ -18,6 +18,11 @@ agent_config:
   edge: 0.12
   memory: 0.93
   inherited_weight: 0.3
+  bonding_radius: 3.0
+  plane_tilt: 0.61
+  plane_tilt_spread: 0.17
+  plane_offset: 1.75
+  plane_offset_spread: 0.4
   radial_from: 5.0
   direction_spread: 0.12
   band_radius: 1.8
@@ -33,10 +38,10 @@ agent_config:
 experiments:
 - number: 0
   state: success
-  n: 5
+  n: 4
   started: null
   ended: null
-  source: nanofab simulate, run 3
+  source: nanofab simulate, run 0
   settings:
     runs: 4
     agent: plan
@@ -56,4 +61,4 @@ experiments:
     drift: 0.0
     pretrain_tips: null
   confirmation: null
-episodes_in_memory: 5
+episodes_in_memory: 4
