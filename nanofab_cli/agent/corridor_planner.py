@@ -136,9 +136,7 @@ class CorridorPlanner:
         if self.planes is not None:
             height = layer.float() * lattice.Z_STEP_ANGSTROM
             bonding = _within(points, height, cfg.bonding_radius) & (layer < self.predictive.shape[1])
-            below_plane = torch.sigmoid(_plane_margin(points.unsqueeze(2), height.unsqueeze(2), self.planes.unsqueeze(1),
-                                                      cfg.edge)).mean(dim=-1)
-            p = torch.where(bonding, below_plane, p)
+            p = torch.where(bonding, _chance_below_planes(points, height, self.planes.unsqueeze(1), cfg.edge), p)
         return cfg.model_trust * p
 
     @classmethod
@@ -290,7 +288,6 @@ class CorridorPlanner:
             tilt = cfg.plane_tilt + cfg.plane_tilt_spread * torch.randn(runs, m, generator=g)
             offset = cfg.plane_offset + cfg.plane_offset_spread * torch.randn(runs, m, generator=g)
             planes = torch.stack([heading, tilt, offset], dim=-1)
-        bonding_top = math.floor(cfg.bonding_radius / lattice.Z_STEP_ANGSTROM + 1e-9)
         log_weight = torch.zeros(runs, m)
         states = torch.empty(top + 1, runs, m, 3)
         parents = torch.empty(top + 1, runs, m, dtype=torch.long)
@@ -319,10 +316,10 @@ class CorridorPlanner:
                 radius = log_radius.exp()
                 d = _tube_distance(position[:, :, k], centre, velocity)  # (runs, m, rows)
                 margin = (radius.unsqueeze(-1) - d) / cfg.edge  # > 0 inside
-                if planes is not None and k <= bonding_top:
-                    height = k * lattice.Z_STEP_ANGSTROM
-                    bonding = _within(position[:, :, k], torch.tensor(height), cfg.bonding_radius)
-                    below = _plane_margin(position[:, :, k].unsqueeze(1), torch.tensor(height), planes.unsqueeze(2),
+                if planes is not None and k <= cfg.bonding_layer:
+                    height = torch.tensor(k * lattice.Z_STEP_ANGSTROM)
+                    bonding = _within(position[:, :, k], height, cfg.bonding_radius)
+                    below = _plane_margin(position[:, :, k].unsqueeze(1), height, planes.unsqueeze(2),
                                           cfg.edge)  # (runs, m, rows), > 0 below the plane
                     margin = torch.where(bonding.unsqueeze(1), below, margin)
                 sign = here.float().unsqueeze(1)  # +1 held, -1 ruptured, 0 none
@@ -518,13 +515,12 @@ class CorridorPlanner:
             p[:, :lower] = cfg.model_trust * _predictive_hold(cells[:, :lower], self.predictive, cfg.edge)
             if self.planes is not None:
                 # The bonding region's layers: there the chance is the mean of the planes', within bonding_radius.
-                near = min(lower, math.floor(cfg.bonding_radius / lattice.Z_STEP_ANGSTROM + 1e-9) + 1)
+                near = min(lower, cfg.bonding_layer + 1)
                 points = cells[:, :near].float() * _LATERAL  # (runs, near, size, size, 2)
                 height = (torch.arange(near, dtype=torch.float32) * lattice.Z_STEP_ANGSTROM).view(1, near, 1, 1)
                 bonding = _within(points, height, cfg.bonding_radius)
-                below = torch.sigmoid(_plane_margin(points.unsqueeze(-2), height.unsqueeze(-1),
-                                                    self.planes.view(runs, 1, 1, 1, -1, 3), cfg.edge))
-                p[:, :near] = torch.where(bonding, cfg.model_trust * below.mean(dim=-1), p[:, :near])
+                below = _chance_below_planes(points, height, self.planes.view(runs, 1, 1, 1, -1, 3), cfg.edge)
+                p[:, :near] = torch.where(bonding, cfg.model_trust * below, p[:, :near])
         # Evidence at each cell: the heaviest recent held and rupture weights recorded there.
         weight = self.evidence_weight()  # (runs, rows)
         held_w, rupture_w = _evidence_on_cells(self.trail, self.outcome, weight, cells)
@@ -637,6 +633,12 @@ def _plane_margin(points: torch.Tensor, height: torch.Tensor, planes: torch.Tens
     along = points[..., 0] * torch.cos(direction) + points[..., 1] * torch.sin(direction)
     above = -torch.sin(tilt) * along + torch.cos(tilt) * height
     return (offset - above) / edge
+
+
+def _chance_below_planes(points: torch.Tensor, height: torch.Tensor, planes: torch.Tensor, edge: float) -> torch.Tensor:
+    """The chance the bond holds at lateral points (..., 2, Å) at `height` (...), the mean over `planes` (..., n, 3,
+    broadcast with the points' dimensions) of a logistic of how far below each plane they lie (`_plane_margin`)."""
+    return torch.sigmoid(_plane_margin(points.unsqueeze(-2), height.unsqueeze(-1), planes, edge)).mean(dim=-1)
 
 
 def _chance_inside(offset: torch.Tensor, velocity: torch.Tensor, radius: torch.Tensor, edge: float) -> torch.Tensor:

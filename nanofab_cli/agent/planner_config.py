@@ -175,6 +175,11 @@ class PlannerConfig:
         """The lattice layer of `radial_from`: above it the belief keeps a direction and the plan pulls harder."""
         return round(self.radial_from / Z_STEP_ANGSTROM)
 
+    @property
+    def bonding_layer(self) -> int:
+        """The highest lattice layer with a position within `bonding_radius` of the bonding point (straight above it)."""
+        return math.floor(self.bonding_radius / Z_STEP_ANGSTROM + 1e-9)
+
 
 ANGLE_STEPS = 7
 """Candidate directions above radial_from: polar-angle and azimuth offsets of direction_spread / 3, this many
@@ -286,7 +291,7 @@ def bytes_per_run(variant: str, max_episodes: int, options: Mapping[str, Any] | 
     # tensors of them at once).
     planes = 0
     if config.bonding_radius > 0:
-        near = min(math.floor(config.bonding_radius / Z_STEP_ANGSTROM + 1e-9) + 1, lower)
+        near = min(config.bonding_layer + 1, lower)
         planes = (config.particles * (3 * 4 + max_episodes * 4 * 2) + config.predictive_corridors * 3 * 4
                   + near * size * size * config.predictive_corridors * 4 * 4)
     return evidence + filtering + direction + planning + predictive + planes
