@@ -161,6 +161,8 @@ def main(argv: Sequence[str]) -> int:
     parser.add_argument("--polar-noise", type=float, default=5.1)
     parser.add_argument("--arc-noise", type=float, default=5.2)
     args = parser.parse_args(argv)
+    if args.tips < 1 or args.train_tips < 1:
+        parser.error("--tips and --train-tips must be at least 1")
     if args.train_seed == args.seed:
         parser.error("--train-seed must differ from --seed: the sequence is counted on tips it was not made on")
     sequence = greedy_sequence(population_openings(args.train_seed, args.train_tips, args.polar_noise,

@@ -78,10 +78,12 @@ def test_the_script_counts_a_population_and_sets_a_results_file_beside_it(tmp_pa
     assert "plan (" in out and "a run mean 1.00" in out
 
 
-def test_the_script_refuses_to_count_on_the_tips_it_made_its_sequence_on():
+@pytest.mark.parametrize("argv", [["--seed", "3", "--train-seed", "3"], ["--tips", "0"], ["--train-tips", "-2"]])
+def test_the_script_refuses_tips_it_cannot_count_on(argv, capsys):
     with pytest.raises(SystemExit) as exc:
-        bound.main(["--seed", "3", "--train-seed", "3"])
+        bound.main(argv)
     assert exc.value.code == 2
+    assert "error:" in capsys.readouterr().err
 
 
 def test_the_planners_rule_starts_at_the_prior_centre_and_steps_just_beyond_each_exclusion():
