@@ -138,12 +138,25 @@ def ruptures_before(sequence: np.ndarray, opening: Sequence[float]) -> int | Non
     return int(passes[0]) if len(passes) else None
 
 
-def population_openings(seed: int, tips: int, polar_noise: float, arc_noise: float) -> np.ndarray:
-    """(tips, 3) the openings of a population's runs 0..tips-1 (as `simulate --tips population --seed`)."""
-    rng = np.random.default_rng([seed, NOISE_STREAM])
+def population_corridors(seed: int, tips: int) -> list[Corridor]:
+    """The corridors of a population's runs 0..tips-1 (as `simulate --tips population --seed`)."""
     ranges = TipRanges()
-    return np.array([opening_offset(draw_tip(ranges, seed, run).tip.corridor, polar_noise, arc_noise, rng)
-                     for run in range(tips)])
+    return [draw_tip(ranges, seed, run).tip.corridor for run in range(tips)]
+
+
+def population_openings(corridors: Sequence[Corridor], seed: int, polar_noise: float, arc_noise: float) -> np.ndarray:
+    """(tips, 3) the corridors' openings (`opening_offset`), the held paths' errors drawn from the seed's stream."""
+    rng = np.random.default_rng([seed, NOISE_STREAM])
+    return np.array([opening_offset(corridor, polar_noise, arc_noise, rng) for corridor in corridors])
+
+
+def opening_polar_degrees(corridor: Corridor) -> float:
+    """The polar angle (degrees from the vertical) at which the corridor's axis enters the upper band."""
+    return math.degrees(_angles(first_point_at_radius(corridor.polyline, UPPER_BAND_START_ANGSTROM))[0])
+
+
+POLAR_BINS = ((0.0, 42.0), (42.0, 50.0), (50.0, 180.0))
+"""Where the openings lie, by polar angle (degrees): steep, between, shallow (README, fourteenth session)."""
 
 
 def _describe(counts: Sequence[int]) -> str:
@@ -165,14 +178,17 @@ def main(argv: Sequence[str]) -> int:
         parser.error("--tips and --train-tips must be at least 1")
     if args.train_seed == args.seed:
         parser.error("--train-seed must differ from --seed: the sequence is counted on tips it was not made on")
-    sequence = greedy_sequence(population_openings(args.train_seed, args.train_tips, args.polar_noise,
-                                                   args.arc_noise))
-    openings = population_openings(args.seed, args.tips, args.polar_noise, args.arc_noise)
+    sequence = greedy_sequence(population_openings(population_corridors(args.train_seed, args.train_tips),
+                                                   args.train_seed, args.polar_noise, args.arc_noise))
+    corridors = population_corridors(args.seed, args.tips)
+    openings = population_openings(corridors, args.seed, args.polar_noise, args.arc_noise)
+    polars = [opening_polar_degrees(c) for c in corridors]
     print(f"greedy sequence of {len(sequence)} probes (made on {args.train_tips} tips of seed {args.train_seed}; "
           f"held-path error {args.polar_noise:g}° polar, {args.arc_noise:g}° arc)")
     r = UPPER_BAND_START_ANGSTROM
     planner_like = most_probable_sequence(PLANNER_POLAR_SPREAD * r, PLANNER_ARC_SPREAD * r * math.sin(math.pi / 4),
                                           PLANNER_EXCLUSION, PLANNER_EDGE)
+    rule_counts = [ruptures_before(planner_like, o) for o in openings]
     for name, probes in (("greedy", sequence), ("most probable first (the planner's rule)", planner_like)):
         counts = [ruptures_before(probes, o) for o in openings]
         found = [c for c in counts if c is not None]
@@ -182,8 +198,16 @@ def main(argv: Sequence[str]) -> int:
         with open(args.results, encoding="utf-8") as f:
             document = json.load(f)
         for variant in document["variants"]:
-            upper = [run_bands(run)["ruptures"]["upper band"] for run in variant["runs"]]
-            print(f"  {variant['variant']} ({args.results}): ruptures at the upper band a run {_describe(upper)}")
+            upper = {run["run"]: run_bands(run)["ruptures"]["upper band"] for run in variant["runs"]}
+            print(f"  {variant['variant']} ({args.results}): ruptures at the upper band a run "
+                  f"{_describe(list(upper.values()))}")
+            for low, high in POLAR_BINS:
+                tips = [k for k in range(args.tips) if low <= polars[k] < high and k in upper]
+                rule = [rule_counts[k] for k in tips if rule_counts[k] is not None]
+                if tips:
+                    print(f"    openings at a polar angle of {low:g}-{high:g}°, {len(tips)} tips: "
+                          f"{variant['variant']} {_describe([upper[k] for k in tips])}; the planner's rule "
+                          f"{_describe(rule) if rule else '-'}")
     return 0
 
 

@@ -67,7 +67,8 @@ def test_a_held_paths_error_moves_the_offset_by_about_its_spread():
 
 
 def test_the_script_counts_a_population_and_sets_a_results_file_beside_it(tmp_path, capsys):
-    runs = [{"n": 3, "ruptures": [[0, 0, 2.0], [0, 13.6, 1.0]]}, {"n": 2, "ruptures": [[0, 13.6, 1.0]]}]
+    runs = [{"run": 0, "n": 3, "ruptures": [[0, 0, 2.0], [0, 13.6, 1.0]]},
+            {"run": 1, "n": 2, "ruptures": [[0, 13.6, 1.0]]}]
     path = tmp_path / "r.json"
     path.write_text(json.dumps({"variants": [{"variant": "plan", "runs": runs}]}))
     assert bound.main(["--tips", "2", "--train-tips", "3", "--train-seed", "5", "--seed", "6", str(path)]) == 0
@@ -76,6 +77,18 @@ def test_the_script_counts_a_population_and_sets_a_results_file_beside_it(tmp_pa
     assert "seed 6, 2 tips, greedy: ruptures at the upper band" in out
     assert "seed 6, 2 tips, most probable first (the planner's rule): ruptures" in out
     assert "plan (" in out and "a run mean 1.00" in out
+    # Each tip counted once, in the band of its opening's polar angle.
+    per_band = [line for line in out.splitlines() if "openings at a polar angle" in line]
+    assert per_band and sum(int(line.split(", ")[1].split()[0]) for line in per_band) == 2
+
+
+def test_an_openings_polar_angle_is_the_corridors_where_it_enters_the_upper_band():
+    straight = bound.opening_polar_degrees(SimulatedTip().corridor)
+    assert 30.0 < straight < 60.0
+    assert bound.opening_polar_degrees(SimulatedTip(turn_degrees=77.0).corridor) == pytest.approx(straight)
+    # Steepness scales the path's lean, so its opening lies farther from the vertical as it grows.
+    assert (bound.opening_polar_degrees(SimulatedTip(steepness=0.7).corridor) < straight
+            < bound.opening_polar_degrees(SimulatedTip(steepness=1.3).corridor))
 
 
 @pytest.mark.parametrize("argv", [["--seed", "3", "--train-seed", "3"], ["--tips", "0"], ["--train-tips", "-2"]])
