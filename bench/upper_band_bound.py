@@ -45,6 +45,7 @@ from rupture_bands import run_bands  # noqa: E402
 
 from drivers.simulated.corridor import UPPER_BAND_START_ANGSTROM, Corridor, first_point_at_radius  # noqa: E402
 from drivers.simulated.population import TipRanges, draw_tip  # noqa: E402
+from nanofab_cli.agent.planner_config import PlannerConfig  # noqa: E402
 
 REFERENCE_LOW, REFERENCE_HIGH = 2.5, 5.0
 """The heights (Å) between which the direction of the held paths through the lower band is taken."""
@@ -52,12 +53,11 @@ REFERENCE_POINTS = 6
 GRID_STEP = 0.2
 """The probe positions' spacing on the band's sphere (Å)."""
 MAX_PROBES = 200
-PLANNER_POLAR_SPREAD, PLANNER_ARC_SPREAD = 0.12, 0.61
-"""The planner's prior about where its held paths pointed (radians): direction_spread in the polar angle, and
-the azimuth's arc and turn rate (0.12 rad, and 0.014 rad a layer over the 42 layers from 5 Å to where the
-band is crossed) together."""
-PLANNER_EXCLUSION, PLANNER_EDGE = 1.8, 0.12
-"""band_radius and edge (Å): how far from a rupture at the band the planner excludes the opening."""
+PLANNER_ARC_SPREAD = 0.61
+"""The planner's prior spread of the azimuth (radians) where the band is crossed: its arc and its turn rate together
+(direction_spread 0.12 rad, and turn_rate_spread 0.014 rad a layer over the 42 layers from 5 Å to the crossing).
+Its polar angle's spread, and how far from a rupture at the band it excludes the opening (band_radius, through
+the soft edge), are its settings' defaults (`PlannerConfig`)."""
 NOISE_STREAM = 0xB0D
 
 
@@ -185,12 +185,13 @@ def main(argv: Sequence[str]) -> int:
     polars = [opening_polar_degrees(c) for c in corridors]
     print(f"greedy sequence of {len(sequence)} probes (made on {args.train_tips} tips of seed {args.train_seed}; "
           f"held-path error {args.polar_noise:g}° polar, {args.arc_noise:g}° arc)")
-    r = UPPER_BAND_START_ANGSTROM
-    planner_like = most_probable_sequence(PLANNER_POLAR_SPREAD * r, PLANNER_ARC_SPREAD * r * math.sin(math.pi / 4),
-                                          PLANNER_EXCLUSION, PLANNER_EDGE)
-    rule_counts = [ruptures_before(planner_like, o) for o in openings]
-    for name, probes in (("greedy", sequence), ("most probable first (the planner's rule)", planner_like)):
-        counts = [ruptures_before(probes, o) for o in openings]
+    r, planner = UPPER_BAND_START_ANGSTROM, PlannerConfig()
+    planner_like = most_probable_sequence(planner.direction_spread * r, PLANNER_ARC_SPREAD * r * math.sin(math.pi / 4),
+                                          planner.band_radius, planner.edge)
+    counts_of = {name: [ruptures_before(probes, o) for o in openings]
+                 for name, probes in (("greedy", sequence), ("most probable first (the planner's rule)", planner_like))}
+    rule_counts = counts_of["most probable first (the planner's rule)"]
+    for name, counts in counts_of.items():
         found = [c for c in counts if c is not None]
         print(f"  seed {args.seed}, {args.tips} tips, {name}: ruptures at the upper band before passing it "
               f"{_describe(found)}; {len(counts) - len(found)} tip(s) it never passes")

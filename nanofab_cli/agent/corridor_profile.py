@@ -109,10 +109,9 @@ class CorridorPlannerArrays:
         if not all(is_number(v) and math.isfinite(v) for v in values):
             raise SchemaError(field, "must be finite numbers: the drawn corridor's and its predictive corridors'")
         try:
-            predictive_shape(values)
+            count, layers = predictive_shape(values)
         except ValueError as exc:
             raise SchemaError(field, str(exc)) from None
-        count, layers = predictive_shape(values)
         radii = values[2:SNAPSHOT_CORRIDOR:3] + values[SNAPSHOT_CORRIDOR + 4:SNAPSHOT_CORRIDOR + 2 + 3 * count * layers:3]
         if min(radii) <= 0:
             raise SchemaError(field, "holds a corridor radius that is not positive")
