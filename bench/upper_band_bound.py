@@ -20,7 +20,7 @@ know the population's spread of openings exactly (the spread, not the tip), is o
 one passes: here the greedy one (each probe where it lets the most of the remaining openings through), made on
 `--train-tips` tips of `--train-seed` and counted on the `--tips` tips of `--seed` (seed 1, 200 tips: the
 benchmark's population of `tip_conditions.py`). Beside it, the corridor planner's own rule in the same picture
-(`most_probable_sequence`: the most probable position not yet excluded, under its Gaussian prior), so that
+(`planner_rule`: the most probable position not yet excluded, under its prior), so that
 what its rule costs and what the rest of the agent costs can be told apart. With RESULTS.json (a `simulate
 --tips population` results file of the same seed and runs) each variant's own ruptures at the upper band
 (`rupture_bands.py`) are printed beside it. A bound for searches that see what the corridor planner sees, not
@@ -45,7 +45,7 @@ from rupture_bands import run_bands  # noqa: E402
 
 from drivers.simulated.corridor import UPPER_BAND_START_ANGSTROM, Corridor, first_point_at_radius  # noqa: E402
 from drivers.simulated.population import TipRanges, draw_tip  # noqa: E402
-from nanofab_cli.agent.planner_config import PlannerConfig  # noqa: E402
+from nanofab_cli.agent.planner_config import FLAT_SHOULDER, SLOWER_TURN_PREFERENCE, PlannerConfig  # noqa: E402
 
 REFERENCE_LOW, REFERENCE_HIGH = 2.5, 5.0
 """The heights (Å) between which the direction of the held paths through the lower band is taken."""
@@ -53,11 +53,14 @@ REFERENCE_POINTS = 6
 GRID_STEP = 0.2
 """The probe positions' spacing on the band's sphere (Å)."""
 MAX_PROBES = 200
+CROSSING_LAYERS = 42
+"""The layers from radial_from (5 Å) to where a path at a polar angle of 45° crosses the band (r = 13.5 Å)."""
 PLANNER_ARC_SPREAD = 0.61
-"""The planner's prior spread of the azimuth (radians) where the band is crossed: its arc and its turn rate together
-(direction_spread 0.12 rad, and turn_rate_spread 0.014 rad a layer over the 42 layers from 5 Å to the crossing).
-Its polar angle's spread, and how far from a rupture at the band it excludes the opening (band_radius, through
-the soft edge), are its settings' defaults (`PlannerConfig`)."""
+"""The planner's prior spread of the azimuth (radians) where the band is crossed under a Gaussian prior of the turn
+rate (flat_turn_rate 0, as before 2026-12-24's fifteenth session): its arc and its turn rate together
+(direction_spread 0.12 rad, and turn_rate_spread 0.014 rad a layer over CROSSING_LAYERS). Its polar angle's spread,
+and how far from a rupture at the band it excludes the opening (band_radius, through the soft edge), are its
+settings' defaults (`PlannerConfig`)."""
 NOISE_STREAM = 0xB0D
 
 
@@ -113,15 +116,20 @@ def greedy_sequence(openings: np.ndarray, step: float = GRID_STEP, limit: int = 
 
 def most_probable_sequence(polar_spread: float, arc_spread: float, exclusion: float, edge: float,
                            extent: tuple[float, float] = (12.0, 25.0), step: float = GRID_STEP,
-                           limit: int = MAX_PROBES) -> np.ndarray:
+                           limit: int = MAX_PROBES, arc_flat: float = 0.0, arc_tie: float = 0.0) -> np.ndarray:
     """(limit, 2) the corridor planner's order of probes in this picture: each at the most probable position not
-    yet excluded, under a Gaussian prior (standard deviations in Å along the polar angle and the arc) about where
-    the held paths pointed, each rupture excluding the positions within `exclusion` of it through a soft edge
-    (`_search_direction`'s rule, its defaults: 0.12 rad of polar angle at 13.5 Å, the azimuth's arc and turn
-    together about 0.61 rad at a polar angle of 45°, band_radius and edge)."""
+    yet excluded, under a prior about where the held paths pointed, each rupture excluding the positions within
+    `exclusion` of it through a soft edge (`_search_direction`'s rule). The prior is Gaussian along the polar angle
+    (`polar_spread`, Å) and along the arc flat within `arc_flat` (Å) either way and Gaussian beyond it
+    (`arc_spread`; with arc_flat 0 a Gaussian of it), and within the flat part a position `arc_tie` Å along the
+    arc costs 0.01 nats more than the centre (growing with its square: the planner's slower turn wins a tie).
+    `planner_rule` gives the corridor planner's defaults."""
     axes = [np.arange(-e, e + step / 2, step) for e in extent]
     grid = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 2)
-    score = -(grid[:, 0] ** 2 / (2 * polar_spread ** 2) + grid[:, 1] ** 2 / (2 * arc_spread ** 2))
+    beyond = np.maximum(np.abs(grid[:, 1]) - arc_flat, 0.0)
+    score = -(grid[:, 0] ** 2 / (2 * polar_spread ** 2) + beyond ** 2 / (2 * arc_spread ** 2))
+    if arc_tie > 0:
+        score -= SLOWER_TURN_PREFERENCE * (grid[:, 1] / arc_tie) ** 2
     sequence = []
     for _ in range(limit):
         probe = grid[int(score.argmax())]
@@ -129,6 +137,22 @@ def most_probable_sequence(polar_spread: float, arc_spread: float, exclusion: fl
         distance = np.hypot(grid[:, 0] - probe[0], grid[:, 1] - probe[1])
         score = score - np.logaddexp(0.0, (exclusion - distance) / edge)
     return np.array(sequence)
+
+
+def planner_rule(config: PlannerConfig = PlannerConfig(), radius: float = UPPER_BAND_START_ANGSTROM) -> np.ndarray:
+    """The corridor planner's order of probes in this picture (`most_probable_sequence`) for its settings: its
+    polar angle's spread at the band's radius; its azimuth's, at a polar angle of 45° over the CROSSING_LAYERS
+    from radial_from to where it crosses the band, the turn rates' flat part (flat_turn_rate) with the arc's
+    spread (direction_spread) and the rates' shoulders (turn_rate_spread / FLAT_SHOULDER) beside it, or with
+    flat_turn_rate 0 the Gaussian of both (PLANNER_ARC_SPREAD, the hand figure before it); its exclusion and edge."""
+    arc = radius * math.sin(math.pi / 4)
+    if config.flat_turn_rate > 0:
+        shoulder = math.hypot(config.direction_spread, config.turn_rate_spread / FLAT_SHOULDER * CROSSING_LAYERS)
+        return most_probable_sequence(config.direction_spread * radius, shoulder * arc, config.band_radius,
+                                      config.edge, arc_flat=config.flat_turn_rate * CROSSING_LAYERS * arc,
+                                      arc_tie=config.turn_rate_spread * CROSSING_LAYERS * arc)
+    return most_probable_sequence(config.direction_spread * radius, PLANNER_ARC_SPREAD * arc, config.band_radius,
+                                  config.edge)
 
 
 def ruptures_before(sequence: np.ndarray, opening: Sequence[float]) -> int | None:
@@ -185,9 +209,7 @@ def main(argv: Sequence[str]) -> int:
     polars = [opening_polar_degrees(c) for c in corridors]
     print(f"greedy sequence of {len(sequence)} probes (made on {args.train_tips} tips of seed {args.train_seed}; "
           f"held-path error {args.polar_noise:g}° polar, {args.arc_noise:g}° arc)")
-    r, planner = UPPER_BAND_START_ANGSTROM, PlannerConfig()
-    planner_like = most_probable_sequence(planner.direction_spread * r, PLANNER_ARC_SPREAD * r * math.sin(math.pi / 4),
-                                          planner.band_radius, planner.edge)
+    planner_like = planner_rule()
     counts_of = {name: [ruptures_before(probes, o) for o in openings]
                  for name, probes in (("greedy", sequence), ("most probable first (the planner's rule)", planner_like))}
     rule_counts = counts_of["most probable first (the planner's rule)"]

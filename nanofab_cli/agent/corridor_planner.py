@@ -57,10 +57,10 @@ from typing import Any, Mapping
 import torch
 
 from nanofab_cli.agent import lattice
-from nanofab_cli.agent.planner_config import (ANGLE_STEPS, BONDING_TOLERANCE, EMPTY, HELD, INHERITED, LAYERS,
-                                              PREDICTIVE_LAYERS, RATE_STEPS, RUPTURED, SEARCH_CHUNK, SEARCH_ROWS,
-                                              SUCCESS_LAYER_STRIDE, SUCCESS_ROWS, VARIANTS, PlannerConfig, config_with,
-                                              saved_config)
+from nanofab_cli.agent.planner_config import (ANGLE_STEPS, BONDING_TOLERANCE, EMPTY, FLAT_SHOULDER, HELD, INHERITED,
+                                              LAYERS, PREDICTIVE_LAYERS, RATE_STEPS, RUPTURED, SEARCH_CHUNK,
+                                              SEARCH_ROWS, SLOWER_TURN_PREFERENCE, SUCCESS_LAYER_STRIDE, SUCCESS_ROWS,
+                                              VARIANTS, PlannerConfig, config_with, saved_config)
 
 _LATERAL = torch.tensor(lattice.LATERAL_STEP_ANGSTROM)
 _ACTION_LATERAL = lattice.ACTION_STEPS[:, :2]  # (5, 2) lateral lattice step of each action
@@ -378,8 +378,8 @@ class CorridorPlanner:
         for its polar angle and an azimuth that turns at its rate, as a bent tip's does. Their prior is centred
         where the held paths of recent episodes pointed between radial_from / 2 and radial_from (this tip's own
         once one has got so far, another tip's before; `believed`, the particles' mean there, until a path has got
-        so far), spread by direction_spread in both angles and
-        by turn_rate_spread in the rate. A rupture above radial_from excludes the candidates whose axis passes
+        so far), spread by direction_spread in both angles, and flat in the rate up to flat_turn_rate (a bent
+        tip's opening may lie anywhere along the band's azimuth within its bend). A rupture above radial_from excludes the candidates whose axis passes
         within band_radius of it, through the soft edge, by the rupture's evidence weight; a held position there
         says nothing (the corridor is wide between the bands). The candidate of the greatest posterior is
         chosen, not one drawn from it: the opening is found by trying the most probable directions first, each
@@ -682,7 +682,8 @@ _STEEPEST_POLAR = 1.45
 class _DirectionGrid:
     """The candidate directions above radial_from: offsets of the polar angle and of the azimuth (as arc on the
     sphere) from where the held paths pointed, by a third of direction_spread out to 7 such steps either way, and
-    turn rates by a fifth of turn_rate_spread out to 12 such steps either way; with their log prior."""
+    turn rates by a fifth of turn_rate_spread out to 12 such steps either way; with their log prior (Gaussian in
+    the two angles, flat in the turn rate up to flat_turn_rate, `_turn_rate_cost`)."""
 
     def __init__(self, polar: torch.Tensor, arc: torch.Tensor, rate: torch.Tensor, log_prior: torch.Tensor):
         self.polar, self.arc, self.rate, self.log_prior = polar, arc, rate, log_prior
@@ -692,8 +693,7 @@ class _DirectionGrid:
         angle = torch.arange(-ANGLE_STEPS, ANGLE_STEPS + 1, dtype=torch.float32) * (cfg.direction_spread / 3)
         turn = torch.arange(-RATE_STEPS, RATE_STEPS + 1, dtype=torch.float32) * (cfg.turn_rate_spread / 5)
         polar, arc, rate = (t.flatten() for t in torch.meshgrid(angle, angle, turn, indexing="ij"))
-        log_prior = (-(polar ** 2 + arc ** 2) / (2 * cfg.direction_spread ** 2)
-                     - rate ** 2 / (2 * cfg.turn_rate_spread ** 2)).unsqueeze(0)
+        log_prior = (-(polar ** 2 + arc ** 2) / (2 * cfg.direction_spread ** 2) - _turn_rate_cost(rate, cfg)).unsqueeze(0)
         return cls(polar, arc, rate, log_prior)
 
     def centres(self, start: torch.Tensor, polar: torch.Tensor, azimuth: torch.Tensor,
@@ -720,6 +720,16 @@ class _DirectionGrid:
             centres.append(centre)
             moves.append(move)
         return torch.stack(centres, dim=2), torch.stack(moves, dim=2)
+
+
+def _turn_rate_cost(rate: torch.Tensor, cfg: PlannerConfig) -> torch.Tensor:
+    """The negative log prior of candidate turn rates: flat up to flat_turn_rate either way (but for the slower
+    turn's faint preference) and falling off beyond it; a Gaussian of turn_rate_spread with flat_turn_rate 0."""
+    if cfg.flat_turn_rate <= 0:
+        return rate ** 2 / (2 * cfg.turn_rate_spread ** 2)
+    beyond = (rate.abs() - cfg.flat_turn_rate).clamp(min=0)
+    return (beyond ** 2 / (2 * (cfg.turn_rate_spread / FLAT_SHOULDER) ** 2)
+            + SLOWER_TURN_PREFERENCE * (rate / cfg.turn_rate_spread) ** 2)
 
 
 def evidence_of_transitions(transitions: torch.Tensor, size: torch.Tensor,

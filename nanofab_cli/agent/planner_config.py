@@ -52,7 +52,17 @@ class PlannerConfig:
     turn_rate_spread: float = 0.014
     """Its turn rate before any evidence (standard deviation, radians per layer): 1 sigma turns its heading by
     about 90 degrees between z = 3 and 14 Angstrom, as the population's bent tips turn (up to 120 degrees). Above
-    `radial_from` the same spread is the prior of the candidate directions' turn rates."""
+    `radial_from` the candidate directions' turn rates are spaced by a fifth of it, and their prior falls off
+    beyond `flat_turn_rate` by a third of it (by all of it, a Gaussian, with flat_turn_rate 0)."""
+    flat_turn_rate: float = 0.019
+    """Above `radial_from`, the candidate directions' turn rates up to this either way are equally likely before any
+    evidence (radians per layer; 0.019 turns a heading by 120 degrees between z = 3 and 14 Angstrom): a tip may be
+    bent by anything up to that, either way, as likely unbent as bent by 100 degrees, so that the search sweeps the
+    band's azimuth at the held paths' polar angle before it tries other polar angles near their azimuth, which
+    the Gaussian prior (0: as before 2026-12-24's fifteenth session) made it do. Within the flat part the slower
+    turn wins a tie (SLOWER_TURN_PREFERENCE), so that the sweep starts where the held paths pointed and goes out
+    either way by turns. On tuning tips of the population 1.2 +- 0.7 fewer episodes a tip, on the built-in tip
+    about one more (README, fifteenth session)."""
     turn_rate_noise: float = 0.001
     """How much its turn rate may change per layer (standard deviation, radians per layer)."""
     radius: float = 1.0
@@ -159,7 +169,8 @@ class PlannerConfig:
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and 0 < value < 1e3):
                 raise ValueError(f"{name} must be a positive number below 1000, found {value}")
-        for name in ("success_pull", "inherited_floor", "bonding_radius", "plane_tilt_spread", "plane_offset_spread"):
+        for name in ("success_pull", "inherited_floor", "bonding_radius", "plane_tilt_spread", "plane_offset_spread",
+                     "flat_turn_rate"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and 0 <= value < 1e3):
                 raise ValueError(f"{name} must be a number from 0 to below 1000, found {value}")
@@ -186,6 +197,11 @@ ANGLE_STEPS = 7
 either way,"""
 RATE_STEPS = 12
 """and turn rates of turn_rate_spread / 5, this many either way."""
+FLAT_SHOULDER = 3
+"""Beyond flat_turn_rate the turn rates' prior falls off as a Gaussian of turn_rate_spread / FLAT_SHOULDER."""
+SLOWER_TURN_PREFERENCE = 0.01
+"""Within flat_turn_rate, what a turn rate of turn_rate_spread costs against none (nats, growing with its square):
+a tie-break, far below what a step of the polar angle costs (about 0.3 nats one spread out)."""
 DIRECTION_CANDIDATES = (2 * ANGLE_STEPS + 1) ** 2 * (2 * RATE_STEPS + 1)
 SUCCESS_ROWS = 2
 """A run's successful evidence rows (its heaviest) that draw the search above radial_from to them,"""

@@ -201,8 +201,9 @@ def test_above_the_bonding_region_the_first_choice_goes_on_the_way_the_held_path
             assert float((agent.corridor[0, layer, :2] - path[layer].float() * 0.3).norm()) < 0.5
 
 
-def test_above_the_bonding_region_each_rupture_moves_the_choice_to_a_direction_not_yet_tried():
-    agent = small(runs=1, seed=1)
+@pytest.mark.parametrize("flat_turn_rate", [PlannerConfig().flat_turn_rate, 0.0])
+def test_above_the_bonding_region_each_rupture_moves_the_choice_to_a_direction_not_yet_tried(flat_turn_rate):
+    agent = small(runs=1, seed=1, flat_turn_rate=flat_turn_rate)
     _with_path(agent, _radial_path(LAYERS), held_to=RADIAL)
     agent.train()
     # Each probe keeps to the held path through the bonding region, so that where the held paths pointed (the
@@ -213,10 +214,42 @@ def test_above_the_bonding_region_each_rupture_moves_the_choice_to_a_direction_n
             # Each new choice passes the layer of the ruptures away from every earlier one (the directions within
             # band_radius of a rupture are excluded), so no direction is tried twice.
             assert float((later - earlier).norm()) > 1.0
-    # And nearest the held direction first: the probes' distance from it grows, the first within a lattice step.
+    # The first where the held paths pointed, within a lattice step; under a Gaussian prior of the turn rate the
+    # nearest next, their distance from it growing (the flat prior's sweep: the next test).
     straight = _radial_path(LAYERS)[120].float() * 0.3
     distance = [float((p - straight).norm()) for p in probes]
-    assert distance[0] < 0.45 and max(distance[:2]) < min(distance[4:])
+    assert distance[0] < 0.45
+    if flat_turn_rate == 0.0:
+        assert max(distance[:2]) < min(distance[4:])
+
+
+def _probe_angles(agent, probes, layer=120):
+    """(polar angles, azimuths), degrees, of `probes` successive probes that all rupture at `layer`, each keeping
+    to the held radial path through the bonding region (so the search's prior stays put)."""
+    held = _radial_path(LAYERS)[:RADIAL + 1]
+    points = [_probe(agent, layer, held=held) for _ in range(probes)]
+    z = layer * 0.1
+    return ([math.degrees(math.atan2(float(p.norm()), z)) for p in points],
+            [math.degrees(math.atan2(float(p[1]), float(p[0]))) for p in points])
+
+
+def test_above_the_bonding_region_the_search_sweeps_the_bands_azimuth_before_other_polar_angles():
+    flat, gaussian = small(runs=1, seed=1), small(runs=1, seed=1, flat_turn_rate=0.0)
+    for agent in (flat, gaussian):
+        _with_path(agent, _radial_path(LAYERS), held_to=RADIAL)  # pointed at 47°, -135°
+        agent.train()
+    polar, azimuth = _probe_angles(flat, 8)
+    # Every turn rate up to flat_turn_rate is as likely: the first probes keep the held paths' polar angle and go
+    # out along the band's azimuth, beyond 40° either way, a bent tip's opening being anywhere there ...
+    assert max(abs(p - 47.0) for p in polar) < 1.0
+    turned = [(a + 135.0 + 180.0) % 360.0 - 180.0 for a in azimuth]
+    assert min(turned) < -40.0 and max(turned) > 40.0
+    # ... starting where the held paths pointed (the slower turn wins a tie), and going out by turns.
+    assert abs(turned[0]) < 3.0 and turned[1] * turned[2] < 0
+    # Under a Gaussian prior of the turn rate, the search tries another polar angle near the held azimuth first.
+    polar, azimuth = _probe_angles(gaussian, 8)
+    turned = [(a + 135.0 + 180.0) % 360.0 - 180.0 for a in azimuth]
+    assert max(abs(p - 47.0) for p in polar) > 2.0 and max(abs(t) for t in turned) < 40.0
 
 
 def test_above_the_bonding_region_a_held_position_does_not_move_the_choice():
@@ -372,6 +405,8 @@ def test_settings_outside_their_ranges_are_refused_naming_them():
         PlannerConfig(memory=0.0)
     with pytest.raises(ValueError, match="success_pull must be a number from 0"):
         PlannerConfig(success_pull=-0.5)
+    with pytest.raises(ValueError, match="flat_turn_rate must be a number from 0"):
+        PlannerConfig(flat_turn_rate=-0.01)
     with pytest.raises(ValueError, match="bounded_target: not a setting of the corridor planner"):
         CorridorPlanner.create("plan", 1, options={"bounded_target": True})
 

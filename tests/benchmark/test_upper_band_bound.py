@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from drivers.simulated.tip import SimulatedTip
+from nanofab_cli.agent.planner_config import PlannerConfig
 
 _PATH = Path(__file__).resolve().parents[2] / "bench" / "upper_band_bound.py"
 _SPEC = importlib.util.spec_from_file_location("upper_band_bound", _PATH)
@@ -116,3 +117,16 @@ def test_on_a_line_of_openings_the_greedy_order_needs_fewer_probes_than_the_most
     mean = {name: np.mean([bound.ruptures_before(s, o) for o in openings[200:]])
             for name, s in (("greedy", greedy), ("planner", planner_like))}
     assert mean["greedy"] < mean["planner"] - 0.5
+
+
+def test_the_planners_rule_under_its_flat_turn_rates_sweeps_the_arc_before_another_polar_angle():
+    flat = bound.planner_rule(PlannerConfig())
+    gaussian = bound.planner_rule(PlannerConfig(flat_turn_rate=0.0))
+    # The flat prior's rule stays at the held paths' polar angle until the arc is swept out to about 8 Å either
+    # way (the flat part's reach, flat_turn_rate over the layers to the band), one side and then the other ...
+    first_off_polar = int(np.flatnonzero(np.abs(flat[:, 0]) > 0.5)[0])
+    assert np.abs(flat[:first_off_polar, 1]).max() > 7.0
+    assert flat[1, 1] * flat[2, 1] < 0 and abs(flat[1, 1]) == pytest.approx(abs(flat[2, 1]))
+    # ... where the Gaussian's leaves it sooner, the arc's far side still untried.
+    first_off_polar = int(np.flatnonzero(np.abs(gaussian[:, 0]) > 0.5)[0])
+    assert np.abs(gaussian[:first_off_polar, 1]).max() < 6.0

@@ -10,6 +10,7 @@ agent_config:
   speed_noise: 0.1
   heading_noise: 0.01
   turn_rate_spread: 0.014
+  flat_turn_rate: 0.019
   turn_rate_noise: 0.001
   radius: 1.0
   radius_spread: 0.8
