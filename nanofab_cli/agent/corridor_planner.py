@@ -379,7 +379,8 @@ class CorridorPlanner:
         where the held paths of recent episodes pointed between radial_from / 2 and radial_from (this tip's own
         once one has got so far, another tip's before; `believed`, the particles' mean there, until a path has got
         so far), spread by direction_spread in both angles, and flat in the rate up to flat_turn_rate (a bent
-        tip's opening may lie anywhere along the band's azimuth within its bend). A rupture above radial_from excludes the candidates whose axis passes
+        tip's opening may lie anywhere along the band's azimuth within its bend). A rupture above radial_from
+        excludes the candidates whose axis passes
         within band_radius of it, through the soft edge, by the rupture's evidence weight; a held position there
         says nothing (the corridor is wide between the bands). The candidate of the greatest posterior is
         chosen, not one drawn from it: the opening is found by trying the most probable directions first, each
@@ -693,8 +694,8 @@ class _DirectionGrid:
         angle = torch.arange(-ANGLE_STEPS, ANGLE_STEPS + 1, dtype=torch.float32) * (cfg.direction_spread / 3)
         turn = torch.arange(-RATE_STEPS, RATE_STEPS + 1, dtype=torch.float32) * (cfg.turn_rate_spread / 5)
         polar, arc, rate = (t.flatten() for t in torch.meshgrid(angle, angle, turn, indexing="ij"))
-        log_prior = (-(polar ** 2 + arc ** 2) / (2 * cfg.direction_spread ** 2) - _turn_rate_cost(rate, cfg)).unsqueeze(0)
-        return cls(polar, arc, rate, log_prior)
+        log_prior = -(polar ** 2 + arc ** 2) / (2 * cfg.direction_spread ** 2) - _turn_rate_cost(rate, cfg)
+        return cls(polar, arc, rate, log_prior.unsqueeze(0))
 
     def centres(self, start: torch.Tensor, polar: torch.Tensor, azimuth: torch.Tensor,
                 top: int) -> tuple[torch.Tensor, torch.Tensor]:
