@@ -146,13 +146,12 @@ def planner_rule(config: PlannerConfig = PlannerConfig(), radius: float = UPPER_
     spread (direction_spread) and the rates' shoulders (turn_rate_spread / FLAT_SHOULDER) beside it, or with
     flat_turn_rate 0 the Gaussian of both (PLANNER_ARC_SPREAD, the hand figure before it); its exclusion and edge."""
     arc = radius * math.sin(math.pi / 4)
-    if config.flat_turn_rate > 0:
-        shoulder = math.hypot(config.direction_spread, config.turn_rate_spread / FLAT_SHOULDER * CROSSING_LAYERS)
-        return most_probable_sequence(config.direction_spread * radius, shoulder * arc, config.band_radius,
-                                      config.edge, arc_flat=config.flat_turn_rate * CROSSING_LAYERS * arc,
-                                      arc_tie=config.turn_rate_spread * CROSSING_LAYERS * arc)
-    return most_probable_sequence(config.direction_spread * radius, PLANNER_ARC_SPREAD * arc, config.band_radius,
-                                  config.edge)
+    flat = config.flat_turn_rate > 0
+    spread = (math.hypot(config.direction_spread, config.turn_rate_spread / FLAT_SHOULDER * CROSSING_LAYERS) if flat
+              else PLANNER_ARC_SPREAD)
+    return most_probable_sequence(config.direction_spread * radius, spread * arc, config.band_radius, config.edge,
+                                  arc_flat=config.flat_turn_rate * CROSSING_LAYERS * arc,
+                                  arc_tie=config.turn_rate_spread * CROSSING_LAYERS * arc if flat else 0.0)
 
 
 def ruptures_before(sequence: np.ndarray, opening: Sequence[float]) -> int | None:

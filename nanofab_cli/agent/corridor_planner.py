@@ -380,9 +380,9 @@ class CorridorPlanner:
         once one has got so far, another tip's before; `believed`, the particles' mean there, until a path has got
         so far), spread by direction_spread in both angles, and flat in the rate up to flat_turn_rate (a bent
         tip's opening may lie anywhere along the band's azimuth within its bend). A rupture above radial_from
-        excludes the candidates whose axis passes
-        within band_radius of it, through the soft edge, by the rupture's evidence weight; a held position there
-        says nothing (the corridor is wide between the bands). The candidate of the greatest posterior is
+        excludes the candidates whose axis passes within band_radius of it, through the soft edge, by the
+        rupture's evidence weight; a held position there says nothing (the corridor is wide between the bands).
+        The candidate of the greatest posterior is
         chosen, not one drawn from it: the opening is found by trying the most probable directions first, each
         rupture moving the choice on to the next, as a search for one hidden opening should."""
         cfg = self.config

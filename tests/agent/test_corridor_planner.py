@@ -201,6 +201,13 @@ def test_above_the_bonding_region_the_first_choice_goes_on_the_way_the_held_path
             assert float((agent.corridor[0, layer, :2] - path[layer].float() * 0.3).norm()) < 0.5
 
 
+def _probes(agent, count, layer=120):
+    """The lateral positions (Å) of `count` successive probes that all rupture at `layer`, each keeping to the held
+    radial path through the bonding region (so the search's prior stays put)."""
+    held = _radial_path(LAYERS)[:RADIAL + 1]
+    return [_probe(agent, layer, held=held) for _ in range(count)]
+
+
 @pytest.mark.parametrize("flat_turn_rate", [PlannerConfig().flat_turn_rate, 0.0])
 def test_above_the_bonding_region_each_rupture_moves_the_choice_to_a_direction_not_yet_tried(flat_turn_rate):
     agent = small(runs=1, seed=1, flat_turn_rate=flat_turn_rate)
@@ -208,7 +215,7 @@ def test_above_the_bonding_region_each_rupture_moves_the_choice_to_a_direction_n
     agent.train()
     # Each probe keeps to the held path through the bonding region, so that where the held paths pointed (the
     # search's prior) stays put and only the ruptures above it move the choice.
-    probes = [_probe(agent, 120, held=_radial_path(LAYERS)[:RADIAL + 1]) for _ in range(8)]
+    probes = _probes(agent, 8)
     for i, later in enumerate(probes):
         for earlier in probes[:i]:
             # Each new choice passes the layer of the ruptures away from every earlier one (the directions within
@@ -224,10 +231,8 @@ def test_above_the_bonding_region_each_rupture_moves_the_choice_to_a_direction_n
 
 
 def _probe_angles(agent, probes, layer=120):
-    """(polar angles, azimuths), degrees, of `probes` successive probes that all rupture at `layer`, each keeping
-    to the held radial path through the bonding region (so the search's prior stays put)."""
-    held = _radial_path(LAYERS)[:RADIAL + 1]
-    points = [_probe(agent, layer, held=held) for _ in range(probes)]
+    """(polar angles, azimuths), degrees, of `_probes`."""
+    points = _probes(agent, probes, layer)
     z = layer * 0.1
     return ([math.degrees(math.atan2(float(p.norm()), z)) for p in points],
             [math.degrees(math.atan2(float(p[1]), float(p[0]))) for p in points])
