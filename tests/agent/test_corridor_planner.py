@@ -390,7 +390,7 @@ def test_a_memory_saved_with_the_retired_settings_resumes_without_them():
 
 
 def test_it_lifts_on_the_built_in_tip_in_every_one_of_four_runs_within_45_episodes():
-    # On 80 runs its median is 8 episodes, its upper quartile 10.25 (README); a planner that lost its way fails here.
+    # On 80 runs its median is 7 episodes, its upper quartile 12 (README); a planner that lost its way fails here.
     result = simulate_variant("plan", TipBatch.of(SimulatedTip(), 4), max_episodes=45, seed=3)
     assert all(r.n is not None for r in result.runs)
 
